@@ -1,0 +1,97 @@
+# Build helpers shared by every folder of the project.
+
+# DVR_ARCH: x86_64 or aarch64, from the (possibly cross) target processor.
+macro(dvr_detect_target_arch)
+  string(TOLOWER "${CMAKE_SYSTEM_PROCESSOR}" _dvr_proc)
+  if(_dvr_proc MATCHES "^(x86_64|amd64)$")
+    set(DVR_ARCH x86_64)
+  elseif(_dvr_proc MATCHES "^(aarch64|arm64)$")
+    set(DVR_ARCH aarch64)
+  else()
+    message(FATAL_ERROR "Unsupported target processor '${CMAKE_SYSTEM_PROCESSOR}': "
+                        "DiffVLA++ Runtime targets x86_64 and aarch64")
+  endif()
+  message(STATUS "DiffVLA++ Runtime target architecture: ${DVR_ARCH}")
+endmacro()
+
+# Flags for the project's own code: exact arithmetic (no contraction, no fast-math) and
+# warnings as errors. Third-party code (GoogleTest) never gets these.
+set(DVR_COMMON_OPTIONS
+  -ffp-contract=off -fno-fast-math -fno-math-errno
+  -Wall -Wextra -Wpedantic -Wshadow -Wnon-virtual-dtor -Wcast-align -Wno-psabi
+  -Werror)
+
+function(dvr_project_target target)
+  target_compile_options(${target} PRIVATE ${DVR_COMMON_OPTIONS})
+  target_compile_options(${target} PRIVATE ${DVR_BASELINE_FLAGS})
+  target_include_directories(${target} PUBLIC ${PROJECT_SOURCE_DIR})
+endfunction()
+
+# Per-file instruction-set flags: a kernel file written for one ISA level is compiled with exactly
+# that level's flags, so the rest of the binary keeps the baseline and the choice is made at run time.
+set(DVR_ISA_FLAGS_avx2 -mavx2 -mfma -mf16c)
+set(DVR_ISA_FLAGS_avx2_vnni -mavx2 -mfma -mf16c -mavxvnni)
+set(DVR_ISA_FLAGS_avx512 -mavx2 -mfma -mf16c -mavx512f -mavx512bw -mavx512vl -mavx512dq -mavx512vnni)
+set(DVR_ISA_FLAGS_neon "")
+set(DVR_ISA_FLAGS_neon_dotprod -march=armv8.2-a+dotprod)
+set(DVR_ISA_FLAGS_neon_i8mm -march=armv8.2-a+dotprod+i8mm)
+
+function(dvr_isa_sources level)
+  set_source_files_properties(${ARGN} PROPERTIES COMPILE_OPTIONS "${DVR_ISA_FLAGS_${level}}")
+endfunction()
+
+macro(dvr_find_dependencies)
+  find_package(Threads REQUIRED)
+  find_package(OpenMP REQUIRED COMPONENTS CXX)
+
+  find_path(DVR_EIGEN_INCLUDE Eigen/Core PATHS /usr/include/eigen3 PATH_SUFFIXES eigen3
+            CMAKE_FIND_ROOT_PATH_BOTH REQUIRED)
+  add_library(dvr_eigen INTERFACE)
+  target_include_directories(dvr_eigen SYSTEM INTERFACE ${DVR_EIGEN_INCLUDE})
+
+  if(NOT DVR_KERNELS_ONLY)
+  find_path(DVR_OPENCV_INCLUDE opencv2/core.hpp PATH_SUFFIXES opencv4 REQUIRED)
+  add_library(dvr_opencv INTERFACE)
+  target_include_directories(dvr_opencv SYSTEM INTERFACE ${DVR_OPENCV_INCLUDE})
+  foreach(_m imgcodecs imgproc core)
+    find_library(DVR_OPENCV_${_m} opencv_${_m} REQUIRED)
+    target_link_libraries(dvr_opencv INTERFACE ${DVR_OPENCV_${_m}})
+  endforeach()
+  endif()
+
+  if(DVR_WITH_ONEDNN)
+    find_path(DVR_DNNL_INCLUDE oneapi/dnnl/dnnl.hpp REQUIRED)
+    find_library(DVR_DNNL_LIB dnnl REQUIRED)
+    add_library(dvr_dnnl INTERFACE)
+    target_include_directories(dvr_dnnl SYSTEM INTERFACE ${DVR_DNNL_INCLUDE})
+    target_link_libraries(dvr_dnnl INTERFACE ${DVR_DNNL_LIB})
+    target_compile_definitions(dvr_dnnl INTERFACE DVR_WITH_ONEDNN=1)
+  endif()
+
+  if(DVR_BUILD_BENCH)
+    find_path(DVR_BENCHMARK_INCLUDE benchmark/benchmark.h REQUIRED)
+    find_library(DVR_BENCHMARK_LIB benchmark REQUIRED)
+    add_library(dvr_benchmark INTERFACE)
+    target_include_directories(dvr_benchmark SYSTEM INTERFACE ${DVR_BENCHMARK_INCLUDE})
+    target_link_libraries(dvr_benchmark INTERFACE ${DVR_BENCHMARK_LIB} Threads::Threads)
+  endif()
+
+  if(DVR_BUILD_TESTS)
+    # GoogleTest is built from Debian's sources for the target, so the cross build needs no
+    # prebuilt arm64 test libraries.
+    set(DVR_GTEST_SRC /usr/src/googletest CACHE PATH "GoogleTest source tree")
+    set(INSTALL_GTEST OFF CACHE BOOL "" FORCE)
+    set(BUILD_GMOCK OFF CACHE BOOL "" FORCE)
+    add_subdirectory(${DVR_GTEST_SRC} ${CMAKE_BINARY_DIR}/_deps/googletest EXCLUDE_FROM_ALL)
+  endif()
+endmacro()
+
+# The baseline every file of the project is compiled for; a toolchain file may set it.
+if(NOT DEFINED DVR_BASELINE_FLAGS)
+  string(TOLOWER "${CMAKE_SYSTEM_PROCESSOR}" _dvr_proc0)
+  if(_dvr_proc0 MATCHES "^(x86_64|amd64)$")
+    set(DVR_BASELINE_FLAGS -mavx2 -mfma -mf16c)
+  else()
+    set(DVR_BASELINE_FLAGS "")
+  endif()
+endif()

@@ -1,0 +1,1 @@
+list(APPEND DVR_KERNEL_SOURCES gemm/gemm_f32_scalar.cpp)
