@@ -1,1 +1,7 @@
-# graph
+add_library(dvr_graph STATIC
+  ir.cpp json.cpp ops.cpp plan.cpp
+  ops/dense.cpp
+  passes/memory_plan.cpp
+  builders/builder.cpp builders/mlp.cpp)
+dvr_project_target(dvr_graph)
+target_link_libraries(dvr_graph PUBLIC dvr_kernels dvr_weights)

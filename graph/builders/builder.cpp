@@ -1,0 +1,26 @@
+#include "graph/builders/builder.h"
+
+#include "kernels/core/error.h"
+#include "kernels/gemm/gemm_f32.h"
+
+namespace dvr {
+
+int add_checked_weight(Graph& g, const ModelFile& model, const std::string& name, DType dtype,
+                       const std::vector<int64_t>& shape, const std::string& layout) {
+  const TensorInfo& info = model.expect_tensor(name, dtype, shape, layout);
+  if (layout == "gemm_f32_nr16") {
+    const uint64_t need = static_cast<uint64_t>(gemm_f32_packed_size(shape.at(1), shape.at(0))) * 4;
+    if (info.nbytes != need)
+      throw Error(model.path() + ": tensor '" + name + "' holds " + std::to_string(info.nbytes) +
+                  " bytes; packed " + shape_str(shape) + " needs " + std::to_string(need));
+  }
+  return g.add_weight(info);
+}
+
+Graph build_graph(const ModelFile& model) {
+  const std::string& kind = model.get_string("diffvla_pp.graph");
+  if (kind == "mlp") return build_mlp(model);
+  throw Error(model.path() + ": unknown graph kind '" + kind + "' in diffvla_pp.graph");
+}
+
+}  // namespace dvr

@@ -1,0 +1,280 @@
+// diffvla: the command-line tool. Subcommands: inspect, plan, gen, run, cpu.
+#include <omp.h>
+
+#include <algorithm>
+#include <cinttypes>
+#include <cstdio>
+#include <fstream>
+#include <string>
+#include <vector>
+
+#include "graph/json.h"
+#include "kernels/core/cpu_features.h"
+#include "kernels/core/error.h"
+#include "runtime/cli/args.h"
+#include "runtime/model_gen.h"
+#include "runtime/session.h"
+
+namespace dvr {
+namespace {
+
+const char* kUsage =
+    "usage: diffvla <command> [options]\n"
+    "\n"
+    "commands:\n"
+    "  inspect FILE [--no-verify]        metadata, tensors, sizes and checksum status of a model file\n"
+    "  plan FILE [options] [--json]      compile the plan and print it (per node and totals)\n"
+    "  run --model FILE [options]        compile, run and print results and timings\n"
+    "      [--repeat N] [--json OUT]\n"
+    "  gen --config NAME --out FILE      write a synthetic model file (--seed N; --list shows configs)\n"
+    "  cpu                               CPU features and the ISA levels this machine can run\n"
+    "\n"
+    "plan/run options:\n"
+    "  --budget SIZE        memory budget (e.g. 64M, 1.5G); compilation fails if the plan needs more\n"
+    "  --include-weights    count the memory-mapped weights against the budget\n"
+    "  --threads N          worker threads (default: all cores)\n"
+    "  --profile P          exact (default, bit-reproducible) or fast\n"
+    "  --level L            force an ISA level (scalar, avx2, ...; default: the best supported)\n"
+    "  --profiling          time every node\n";
+
+const std::set<std::string> kPlanFlags = {"include-weights", "profiling", "json", "no-verify"};
+const std::set<std::string> kPlanOptions = {"budget", "threads", "profile", "level"};
+
+SessionOptions session_options(const Args& a) {
+  SessionOptions o;
+  if (a.has("budget") && !parse_bytes(a.get("budget"), &o.budget_bytes))
+    throw UsageError{"--budget expects a size such as 512M or 2G, got '" + a.get("budget") + "'"};
+  o.budget_includes_weights = a.has("include-weights");
+  o.threads = a.get_int("threads", 0);
+  if (a.has("threads") && o.threads < 1) throw UsageError{"--threads must be at least 1"};
+  if (a.has("profile") && !parse_profile(a.get("profile"), &o.profile))
+    throw UsageError{"--profile must be exact or fast, got '" + a.get("profile") + "'"};
+  if (a.has("level")) {
+    Level l;
+    if (!parse_level(a.get("level"), &l))
+      throw UsageError{"unknown --level '" + a.get("level") + "' (levels: " + host_level_names() + ")"};
+    o.level = l;
+  }
+  o.profiling = a.has("profiling");
+  return o;
+}
+
+std::string meta_value_str(const MetaValue& v) {
+  using K = MetaValue::Kind;
+  char buf[64];
+  switch (v.kind) {
+    case K::string: return "\"" + v.s + "\"";
+    case K::f32:
+    case K::f64: std::snprintf(buf, sizeof buf, "%.9g", v.f); return buf;
+    case K::boolean: return v.i ? "true" : "false";
+    case K::array: {
+      std::string s = "[";
+      size_t n = 0;
+      const size_t shown = 8;
+      if (v.elem == K::string) {
+        n = v.strings.size();
+        for (size_t i = 0; i < std::min(n, shown); ++i) s += (i ? ", \"" : "\"") + v.strings[i] + "\"";
+      } else if (v.elem == K::f32 || v.elem == K::f64) {
+        n = v.floats.size();
+        for (size_t i = 0; i < std::min(n, shown); ++i) {
+          std::snprintf(buf, sizeof buf, "%s%.6g", i ? ", " : "", v.floats[i]);
+          s += buf;
+        }
+      } else {
+        n = v.ints.size();
+        for (size_t i = 0; i < std::min(n, shown); ++i) s += (i ? ", " : "") + std::to_string(v.ints[i]);
+      }
+      if (n > shown) s += ", ... (" + std::to_string(n) + " values)";
+      return s + "]";
+    }
+    case K::u64: return std::to_string(v.u);
+    default: return std::to_string(v.i);
+  }
+}
+
+int cmd_inspect(const std::vector<std::string>& argv) {
+  Args a(argv, {"no-verify"}, {});
+  if (a.positional().size() != 1) throw UsageError{"inspect takes one model file"};
+  OpenOptions oo;
+  oo.verify_checksums = false;  // checked tensor by tensor below, so every mismatch is listed
+  auto m = ModelFile::open(a.positional()[0], oo);
+  std::printf("file      %s\nsize      %s (%" PRIu64 " bytes)\nformat    GGUF v%u\n", m->path().c_str(),
+              format_bytes(m->file_size()).c_str(), m->file_size(), m->gguf_version());
+  std::printf("\nmetadata (%zu keys)\n", m->metadata().size());
+  for (const auto& kv : m->metadata()) {
+    if (kv.first.rfind("dvr.tensor.", 0) == 0) continue;  // the per-tensor directory, shown below
+    std::printf("  %-40s %s\n", kv.first.c_str(), meta_value_str(kv.second).c_str());
+  }
+  std::printf("\ntensors (%zu, %s)\n", m->tensors().size(), format_bytes(m->tensor_bytes()).c_str());
+  std::printf("  %-40s %-5s %-18s %-16s %12s %12s  %s\n", "name", "type", "shape", "layout", "bytes",
+              "offset", "crc32");
+  size_t bad = 0;
+  for (const TensorInfo& t : m->tensors()) {
+    std::string status = "-";
+    if (!a.has("no-verify")) {
+      const bool ok = crc32(t.data, t.nbytes) == t.crc32;
+      bad += ok ? 0 : 1;
+      status = ok ? "ok" : "MISMATCH";
+    }
+    std::printf("  %-40s %-5s %-18s %-16s %12" PRIu64 " %12" PRIu64 "  %08x %s\n", t.name.c_str(),
+                dtype_name(t.dtype), shape_str(t.shape).c_str(), t.layout.c_str(), t.nbytes, t.offset,
+                t.crc32, status.c_str());
+  }
+  if (a.has("no-verify")) {
+    std::printf("\nchecksums not verified (--no-verify)\n");
+    return 0;
+  }
+  if (bad) {
+    std::printf("\n%zu of %zu tensor checksums do NOT match\n", bad, m->tensors().size());
+    return 1;
+  }
+  std::printf("\nall %zu tensor checksums ok\n", m->tensors().size());
+  return 0;
+}
+
+int cmd_plan(const std::vector<std::string>& argv) {
+  Args a(argv, kPlanFlags, kPlanOptions);
+  if (a.positional().size() != 1) throw UsageError{"plan takes one model file"};
+  auto s = Session::load(a.positional()[0], !a.has("no-verify"));
+  s->compile(session_options(a));
+  std::fputs(a.has("json") ? s->plan().json().c_str() : s->plan().table().c_str(), stdout);
+  return 0;
+}
+
+int cmd_gen(const std::vector<std::string>& argv) {
+  Args a(argv, {"list"}, {"config", "out", "seed"});
+  if (a.has("list")) {
+    for (const GenConfig& c : gen_configs()) std::printf("%-12s %s\n", c.name.c_str(), c.description.c_str());
+    return 0;
+  }
+  if (!a.has("config") || !a.has("out")) throw UsageError{"gen needs --config NAME and --out FILE"};
+  const uint64_t seed = static_cast<uint64_t>(a.get_int("seed", 1));
+  generate_model(a.get("config"), a.get("out"), seed);
+  std::printf("wrote %s (config %s, seed %" PRIu64 ")\n", a.get("out").c_str(), a.get("config").c_str(), seed);
+  return 0;
+}
+
+// Fills every f32 input with seeded uniform values in [-1, 1).
+void fill_sample_inputs(Session& s) {
+  SplitMix64 rng(12345);
+  for (const std::string& name : s.input_names()) {
+    TensorRef r = s.input(name);
+    float* p = r.f32();
+    for (int64_t i = 0; i < r.numel(); ++i) p[i] = rng.uniform(-1.0f, 1.0f);
+  }
+}
+
+int cmd_run(const std::vector<std::string>& argv) {
+  std::set<std::string> options = kPlanOptions;
+  options.insert({"model", "repeat", "json"});
+  Args a(argv, kPlanFlags, options);
+  if (!a.has("model")) throw UsageError{"run needs --model FILE"};
+  const int repeat = a.get_int("repeat", 5);
+  if (repeat < 1) throw UsageError{"--repeat must be at least 1"};
+  auto s = Session::load(a.get("model"), !a.has("no-verify"));
+  SessionOptions so = session_options(a);
+  so.profiling = true;
+  s->compile(so);
+  const Plan& p = s->plan();
+  std::printf("model     %s (%s)\n", a.get("model").c_str(), s->model().get_string("diffvla_pp.config").c_str());
+  std::printf("plan      %zu nodes, %.3f GFLOP, level %s, profile %s, %d threads\n", p.nodes().size(),
+              p.total_flops() / 1e9, level_name(p.options().level), profile_name(p.options().profile),
+              s->threads());
+  std::printf("memory    arena %s (lower bound %s), weights mapped %s%s\n", format_bytes(p.arena_bytes()).c_str(),
+              format_bytes(p.arena_lower_bound()).c_str(), format_bytes(p.weight_bytes()).c_str(),
+              so.budget_bytes ? (", budget " + format_bytes(so.budget_bytes)).c_str() : "");
+
+  fill_sample_inputs(*s);
+  s->run();  // warm-up
+  std::vector<double> total_ms;
+  std::vector<double> node_sum(p.nodes().size(), 0.0);
+  for (int r = 0; r < repeat; ++r) {
+    s->run();
+    total_ms.push_back(s->last_run_ms());
+    for (size_t i = 0; i < node_sum.size(); ++i) node_sum[i] += s->node_ms()[i];
+  }
+  std::vector<double> sorted = total_ms;
+  std::sort(sorted.begin(), sorted.end());
+  const double median = sorted[sorted.size() / 2];
+
+  JsonWriter j;
+  j.begin_object().key("model").value(a.get("model")).key("level").value(level_name(p.options().level));
+  j.key("profile").value(profile_name(p.options().profile)).key("threads").value(s->threads());
+  j.key("arena_bytes").value(p.arena_bytes()).key("arena_lower_bound_bytes").value(p.arena_lower_bound());
+  j.key("outputs").begin_array();
+  std::printf("\nresults\n");
+  for (const std::string& name : s->output_names()) {
+    const TensorRef o = s->output(name);
+    const float* v = o.f32();
+    double sum = 0;
+    for (int64_t i = 0; i < o.numel(); ++i) sum += v[i];
+    const uint64_t digest = fnv1a64(o.data, o.nbytes());
+    std::printf("  %s %s  mean %.6g  fnv1a64 %016" PRIx64 "\n  first values:", name.c_str(),
+                shape_str(o.desc->shape).c_str(), sum / static_cast<double>(o.numel()), digest);
+    for (int64_t i = 0; i < std::min<int64_t>(8, o.numel()); ++i) std::printf(" %.6f", v[i]);
+    std::printf("\n");
+    char hex[17];
+    std::snprintf(hex, sizeof hex, "%016" PRIx64, digest);
+    j.begin_object().key("name").value(name).key("fnv1a64").value(hex);
+    j.key("mean").value(sum / static_cast<double>(o.numel())).end_object();
+  }
+  j.end_array();
+  std::printf("\ntimings over %d runs: median %.3f ms, min %.3f ms (%.2f GFLOP/s at the median)\n", repeat,
+              median, sorted.front(), p.total_flops() / (median * 1e6));
+  std::printf("  %-28s %-10s %10s %10s  %s\n", "node", "op", "mean ms", "GFLOP/s", "kernel");
+  j.key("median_ms").value(median).key("nodes").begin_array();
+  for (size_t i = 0; i < node_sum.size(); ++i) {
+    const Node& n = p.graph().nodes()[i];
+    const double ms = node_sum[i] / repeat;
+    std::printf("  %-28.28s %-10.10s %10.4f %10.2f  %s\n", n.name.c_str(), n.op.c_str(), ms,
+                ms > 0 ? p.nodes()[i].cost.flops / (ms * 1e6) : 0.0,
+                p.nodes()[i].variants.empty() ? "-" : p.nodes()[i].variants[0].c_str());
+    j.begin_object().key("name").value(n.name).key("mean_ms").value(ms).end_object();
+  }
+  j.end_array().end_object();
+  if (a.has("json")) {
+    std::ofstream f(a.get("json"));
+    f << j.str() << "\n";
+    if (!f) throw Error("cannot write " + a.get("json"));
+    std::printf("\nwrote %s\n", a.get("json").c_str());
+  }
+  return 0;
+}
+
+int cmd_cpu() {
+  const CpuFeatures& f = host_cpu_features();
+  std::printf("%s\nlevels this machine runs:", describe_cpu(f).c_str());
+  for (int i = 0; i < kLevelCount; ++i) {
+    const Level l = static_cast<Level>(i);
+    if (supports_level(f, l)) std::printf(" %s", level_name(l));
+  }
+  std::printf("\ncores: %d\n", omp_get_num_procs());
+  return 0;
+}
+
+}  // namespace
+}  // namespace dvr
+
+int main(int argc, char** argv) {
+  using namespace dvr;
+  if (argc < 2 || std::string(argv[1]) == "--help" || std::string(argv[1]) == "-h") {
+    std::fputs(kUsage, argc < 2 ? stderr : stdout);
+    return argc < 2 ? 2 : 0;
+  }
+  const std::string cmd = argv[1];
+  const std::vector<std::string> rest(argv + 2, argv + argc);
+  try {
+    if (cmd == "inspect") return cmd_inspect(rest);
+    if (cmd == "plan") return cmd_plan(rest);
+    if (cmd == "gen") return cmd_gen(rest);
+    if (cmd == "run") return cmd_run(rest);
+    if (cmd == "cpu") return cmd_cpu();
+    throw UsageError{"unknown command '" + cmd + "'"};
+  } catch (const UsageError& e) {
+    std::fprintf(stderr, "diffvla: %s\n\n%s", e.message.c_str(), kUsage);
+    return 2;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "diffvla: error: %s\n", e.what());
+    return 1;
+  }
+}

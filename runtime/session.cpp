@@ -1,0 +1,160 @@
+#include "runtime/session.h"
+
+#include <omp.h>
+
+#include <chrono>
+#include <cstdlib>
+#include <cstring>
+
+#include "graph/builders/builder.h"
+#include "graph/ops.h"
+#include "kernels/core/cpu_features.h"
+#include "kernels/core/error.h"
+#include "kernels/registry.h"
+
+namespace dvr {
+
+float* TensorRef::f32() const {
+  if (desc->dtype != DType::f32) throw Error("tensor '" + desc->name + "' is not f32");
+  return static_cast<float*>(data);
+}
+
+void Session::ArenaFree::operator()(void* p) const { std::free(p); }
+
+std::unique_ptr<Session> Session::load(const std::string& path, bool verify_checksums) {
+  std::unique_ptr<Session> s(new Session());
+  OpenOptions o;
+  o.verify_checksums = verify_checksums;
+  s->model_ = ModelFile::open(path, o);
+  return s;
+}
+
+Session::~Session() = default;
+
+const Plan& Session::plan() const {
+  if (!plan_) throw Error("session: compile() has not been called");
+  return *plan_;
+}
+
+void Session::compile(const SessionOptions& options) {
+  const Level level = options.level ? *options.level : best_level(host_cpu_features());
+  const KernelTable& kernels = kernel_table(level, options.profile);  // throws if unsupported
+  const int threads = options.threads > 0 ? options.threads : omp_get_num_procs();
+  if (threads > 1024) throw Error("session: " + std::to_string(threads) + " threads is too many");
+
+  PlanOptions po;
+  po.budget_bytes = options.budget_bytes;
+  po.budget_includes_weights = options.budget_includes_weights;
+  po.threads = threads;
+  po.profile = options.profile;
+  po.level = level;
+  auto plan = std::make_unique<Plan>(Plan::compile(build_graph(*model_), po));
+
+  const uint64_t arena_bytes = (plan->arena_bytes() + 63) / 64 * 64;
+  std::unique_ptr<void, ArenaFree> arena(arena_bytes ? std::aligned_alloc(64, arena_bytes) : nullptr);
+  if (arena_bytes && !arena) throw Error("session: cannot allocate the arena (" + format_bytes(arena_bytes) + ")");
+  if (arena_bytes) std::memset(arena.get(), 0, arena_bytes);
+  char* base = static_cast<char*>(arena.get());
+
+  const Graph& g = plan->graph();
+  auto pointer_of = [&](int t) -> void* {
+    const Tensor& tt = g.tensor(t);
+    const PlannedTensor& pt = plan->tensors()[static_cast<size_t>(t)];
+    if (pt.offset >= 0) return base + pt.offset;
+    return const_cast<void*>(tt.data);
+  };
+  std::vector<std::unique_ptr<Step>> steps;
+  for (size_t i = 0; i < g.nodes().size(); ++i) {
+    const Node& n = g.nodes()[i];
+    const PlannedNode& pn = plan->nodes()[i];
+    BindContext ctx{n, g, kernels, {}, {}, nullptr, 0, threads};
+    for (int in : n.inputs) ctx.in.push_back(pointer_of(in));
+    for (int out : n.outputs) ctx.out.push_back(pointer_of(out));
+    if (pn.scratch_offset >= 0) {
+      ctx.scratch = base + pn.scratch_offset;
+      ctx.scratch_bytes = pn.scratch_bytes;
+    }
+    steps.push_back(op_def(n.op).bind(ctx));
+  }
+
+  plan_ = std::move(plan);
+  arena_ = std::move(arena);
+  steps_ = std::move(steps);
+  step_ptrs_.clear();
+  for (auto& s : steps_) step_ptrs_.push_back(s.get());
+  node_ms_.assign(steps_.size(), 0.0);
+  threads_ = threads;
+  profiling_ = options.profiling;
+}
+
+TensorRef Session::ref(int t) const {
+  const PlannedTensor& pt = plan().tensors()[static_cast<size_t>(t)];
+  TensorRef r;
+  r.desc = &plan_->graph().tensor(t);
+  r.data = static_cast<char*>(arena_.get()) + pt.offset;
+  return r;
+}
+
+TensorRef Session::input(const std::string& name) {
+  const int t = plan().graph().find_tensor(name);
+  if (t < 0 || plan_->graph().tensor(t).role != TensorRole::input)
+    throw Error("session: the model has no input '" + name + "'");
+  return ref(t);
+}
+
+TensorRef Session::output(const std::string& name) const {
+  const int t = plan().graph().find_tensor(name);
+  if (t < 0 || plan_->graph().tensor(t).role != TensorRole::output)
+    throw Error("session: the model has no output '" + name + "'");
+  return ref(t);
+}
+
+std::vector<std::string> Session::input_names() const {
+  std::vector<std::string> v;
+  for (const Tensor& t : plan().graph().tensors())
+    if (t.role == TensorRole::input) v.push_back(t.name);
+  return v;
+}
+
+std::vector<std::string> Session::output_names() const {
+  std::vector<std::string> v;
+  for (const Tensor& t : plan().graph().tensors())
+    if (t.role == TensorRole::output) v.push_back(t.name);
+  return v;
+}
+
+void Session::run() {
+  if (!plan_) throw Error("session: compile() has not been called");
+  using clock = std::chrono::steady_clock;
+  Step* const* steps = step_ptrs_.data();
+  const size_t n = step_ptrs_.size();
+  double* times = node_ms_.data();
+  const bool profiling = profiling_;
+  const auto t0 = clock::now();
+#pragma omp parallel num_threads(threads_)
+  {
+    const ThreadSlice ts{omp_get_thread_num(), omp_get_num_threads()};
+    auto prev = t0;
+    for (size_t i = 0; i < n; ++i) {
+      steps[i]->run(ts);
+#pragma omp barrier
+      if (profiling && ts.ith == 0) {
+        const auto now = clock::now();
+        times[i] = std::chrono::duration<double, std::milli>(now - prev).count();
+        prev = now;
+      }
+    }
+  }
+  last_run_ms_ = std::chrono::duration<double, std::milli>(clock::now() - t0).count();
+}
+
+uint64_t fnv1a64(const void* data, size_t n, uint64_t h) {
+  const unsigned char* p = static_cast<const unsigned char*>(data);
+  for (size_t i = 0; i < n; ++i) {
+    h ^= p[i];
+    h *= 1099511628211ull;
+  }
+  return h;
+}
+
+}  // namespace dvr

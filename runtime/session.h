@@ -1,0 +1,85 @@
+#pragma once
+// The session: load a model file (mmap) -> compile a plan within a memory budget -> run cycles ->
+// read results. After compile() a run performs no heap allocation.
+#include <cstdint>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "graph/plan.h"
+#include "kernels/core/level.h"
+#include "kernels/core/profile.h"
+#include "weights/model_file.h"
+
+namespace dvr {
+
+struct SessionOptions {
+  uint64_t budget_bytes = 0;             // 0: no limit
+  bool budget_includes_weights = false;  // count the mapped weights against the budget
+  int threads = 0;                       // 0: every core of the machine
+  Profile profile = Profile::exact;
+  std::optional<Level> level;            // default: the best level this CPU supports
+  bool profiling = false;                // time every node of every run
+};
+
+// A typed view of an arena tensor (an input to fill or an output to read).
+struct TensorRef {
+  void* data = nullptr;
+  const Tensor* desc = nullptr;
+  float* f32() const;  // throws unless the tensor is f32
+  int64_t numel() const { return desc->numel(); }
+  uint64_t nbytes() const { return desc->nbytes; }
+};
+
+class Session {
+ public:
+  // Maps and validates the file (checksums included unless verify_checksums is false).
+  static std::unique_ptr<Session> load(const std::string& path, bool verify_checksums = true);
+  ~Session();
+  Session(const Session&) = delete;
+  Session& operator=(const Session&) = delete;
+
+  // Builds the graph from the file's hyper-parameters, compiles the plan, allocates the arena and
+  // binds every node. Throws dvr::Error (e.g. when the budget is too small, saying how much is
+  // needed, or when the level is not supported by this CPU). May be called again to recompile.
+  void compile(const SessionOptions& options);
+
+  const ModelFile& model() const { return *model_; }
+  const Plan& plan() const;
+  int threads() const { return threads_; }
+
+  TensorRef input(const std::string& name);
+  TensorRef output(const std::string& name) const;
+  std::vector<std::string> input_names() const;
+  std::vector<std::string> output_names() const;
+
+  // One cycle over the compiled plan on the session's threads. No heap allocation.
+  void run();
+
+  // Wall time of the last run and, with profiling on, of each node (ms, in plan order).
+  double last_run_ms() const { return last_run_ms_; }
+  const std::vector<double>& node_ms() const { return node_ms_; }
+
+ private:
+  Session() = default;
+  TensorRef ref(int tensor) const;
+
+  std::unique_ptr<ModelFile> model_;
+  std::unique_ptr<Plan> plan_;
+  struct ArenaFree {
+    void operator()(void* p) const;
+  };
+  std::unique_ptr<void, ArenaFree> arena_;
+  std::vector<std::unique_ptr<Step>> steps_;
+  std::vector<Step*> step_ptrs_;
+  std::vector<double> node_ms_;
+  int threads_ = 1;
+  bool profiling_ = false;
+  double last_run_ms_ = 0;
+};
+
+// FNV-1a 64-bit digest of bytes, for golden-output hashes.
+uint64_t fnv1a64(const void* data, size_t n, uint64_t h = 1469598103934665603ull);
+
+}  // namespace dvr

@@ -1,0 +1,268 @@
+#include <gtest/gtest.h>
+
+#include <unistd.h>
+
+#include <atomic>
+#include <cmath>
+#include <cstdlib>
+#include <cstring>
+#include <string>
+#include <vector>
+
+#include "kernels/core/cpu_features.h"
+#include "kernels/core/error.h"
+#include "kernels/gemm/gemm_f32.h"
+#include "runtime/model_gen.h"
+#include "runtime/session.h"
+
+// Allocation counting: the malloc family is replaced for this test binary and forwards to glibc.
+// operator new and every container allocate through malloc, as do the OpenMP runtime's threads.
+namespace {
+std::atomic<bool> g_counting{false};
+std::atomic<long> g_allocations{0};
+inline void count() {
+  if (g_counting.load(std::memory_order_relaxed)) g_allocations.fetch_add(1, std::memory_order_relaxed);
+}
+}  // namespace
+
+extern "C" {
+void* __libc_malloc(size_t);
+void* __libc_calloc(size_t, size_t);
+void* __libc_realloc(void*, size_t);
+void* __libc_memalign(size_t, size_t);
+void __libc_free(void*);
+
+void* malloc(size_t n) {
+  count();
+  return __libc_malloc(n);
+}
+void* calloc(size_t a, size_t b) {
+  count();
+  return __libc_calloc(a, b);
+}
+void* realloc(void* p, size_t n) {
+  count();
+  return __libc_realloc(p, n);
+}
+void* memalign(size_t a, size_t n) {
+  count();
+  return __libc_memalign(a, n);
+}
+void* aligned_alloc(size_t a, size_t n) {
+  count();
+  return __libc_memalign(a, n);
+}
+int posix_memalign(void** out, size_t a, size_t n) {
+  count();
+  *out = __libc_memalign(a, n);
+  return *out ? 0 : 12;
+}
+void free(void* p) { __libc_free(p); }
+}
+
+namespace dvr {
+namespace {
+
+std::string temp_model(const std::string& config) {
+  const std::string path = ::testing::TempDir() + "/session_" + config + "_" +
+                           std::to_string(::getpid()) + ".gguf";
+  generate_model(config, path, 7);
+  return path;
+}
+
+void fill(Session& s) {
+  SplitMix64 rng(99);
+  for (const std::string& name : s.input_names()) {
+    TensorRef r = s.input(name);
+    for (int64_t i = 0; i < r.numel(); ++i) r.f32()[i] = rng.uniform(-1.0f, 1.0f);
+  }
+}
+
+TEST(Session, AllocationCounterSeesAllocations) {
+  g_allocations = 0;
+  g_counting = true;
+  std::vector<int>* v = new std::vector<int>(100);
+  g_counting = false;
+  delete v;
+  EXPECT_GE(g_allocations.load(), 2);  // the vector object and its buffer
+}
+
+TEST(Session, RunPerformsNoHeapAllocation) {
+  auto s = Session::load(temp_model("mlp-tiny"));
+  SessionOptions o;
+  o.threads = 2;
+  o.profiling = true;
+  s->compile(o);
+  fill(*s);
+  s->run();
+  g_allocations = 0;
+  g_counting = true;
+  for (int i = 0; i < 20; ++i) s->run();
+  g_counting = false;
+  EXPECT_EQ(g_allocations.load(), 0);
+}
+
+TEST(Session, BudgetTooSmallFailsSayingHowMuchIsNeeded) {
+  auto s = Session::load(temp_model("mlp-tiny"));
+  SessionOptions o;
+  o.budget_bytes = 1000;
+  try {
+    s->compile(o);
+    FAIL() << "expected the budget to be refused";
+  } catch (const Error& e) {
+    const std::string msg = e.what();
+    EXPECT_NE(msg.find("too small"), std::string::npos) << msg;
+    EXPECT_NE(msg.find("needs"), std::string::npos) << msg;
+  }
+  // The budget the message asks for is enough.
+  SessionOptions unlimited;
+  s->compile(unlimited);
+  o.budget_bytes = s->plan().budget_need();
+  EXPECT_NO_THROW(s->compile(o));
+}
+
+TEST(Session, WeightsCountAgainstTheBudgetOnlyWhenAsked) {
+  auto s = Session::load(temp_model("mlp-tiny"));
+  SessionOptions o;
+  s->compile(o);
+  const uint64_t arena_only = s->plan().budget_need();
+  o.budget_bytes = arena_only;
+  EXPECT_NO_THROW(s->compile(o));
+  o.budget_includes_weights = true;
+  EXPECT_THROW(s->compile(o), Error);
+  o.budget_bytes = arena_only + s->plan().weight_bytes();
+  EXPECT_NO_THROW(s->compile(o));
+}
+
+TEST(Session, OutputIsIdenticalAtEveryLevelAndThreadCount) {
+  const std::string path = temp_model("mlp-tiny");
+  auto ref = Session::load(path);
+  SessionOptions o;
+  o.level = Level::scalar;
+  o.threads = 1;
+  ref->compile(o);
+  fill(*ref);
+  ref->run();
+  const TensorRef y0 = ref->output("y");
+  const std::vector<unsigned char> expect(static_cast<unsigned char*>(y0.data),
+                                          static_cast<unsigned char*>(y0.data) + y0.nbytes());
+  for (int li = 0; li < kLevelCount; ++li) {
+    const Level level = static_cast<Level>(li);
+    if (!supports_level(host_cpu_features(), level)) continue;
+    for (int threads : {1, 2, 3}) {
+      auto s = Session::load(path);
+      o.level = level;
+      o.threads = threads;
+      s->compile(o);
+      fill(*s);
+      s->run();
+      const TensorRef y = s->output("y");
+      ASSERT_EQ(y.nbytes(), expect.size());
+      EXPECT_EQ(std::memcmp(y.data, expect.data(), expect.size()), 0)
+          << "level " << level_name(level) << " threads " << threads;
+    }
+  }
+}
+
+TEST(Session, MlpAgreesWithADoublePrecisionForwardPass) {
+  const std::string path = temp_model("mlp-tiny");
+  auto s = Session::load(path);
+  s->compile(SessionOptions{});
+  fill(*s);
+  s->run();
+  const ModelFile& m = s->model();
+  const int64_t rows = m.get_int("diffvla_pp.mlp.rows");
+  std::vector<int64_t> dims = {m.get_int("diffvla_pp.mlp.input_dim")};
+  for (int64_t h : m.get_int_array("diffvla_pp.mlp.hidden_dims")) dims.push_back(h);
+  dims.push_back(m.get_int("diffvla_pp.mlp.output_dim"));
+  const TensorRef x = s->input("x");
+  std::vector<double> act(x.f32(), x.f32() + x.numel());
+  for (size_t l = 0; l + 1 < dims.size(); ++l) {
+    const int64_t K = dims[l], N = dims[l + 1];
+    const std::string p = "mlp.layers." + std::to_string(l);
+    // Read the packed panels back through the documented layout.
+    const float* w = static_cast<const float*>(m.tensor(p + ".weight").data);
+    const float* b = static_cast<const float*>(m.tensor(p + ".bias").data);
+    std::vector<double> next(static_cast<size_t>(rows * N));
+    for (int64_t r = 0; r < rows; ++r) {
+      for (int64_t n = 0; n < N; ++n) {
+        double acc = b[n];
+        for (int64_t k = 0; k < K; ++k)
+          acc += act[static_cast<size_t>(r * K + k)] * w[(n / kGemmNR) * K * kGemmNR + k * kGemmNR + n % kGemmNR];
+        if (l + 2 < dims.size()) acc = std::max(acc, 0.0);
+        next[static_cast<size_t>(r * N + n)] = acc;
+      }
+    }
+    act.swap(next);
+  }
+  const TensorRef y = s->output("y");
+  // Each layer's fp32 dot products of length <= 128 with |terms| <= ~1 carry an error well below
+  // 1e-4 (K * 2^-24 * sum|a w|); four layers stay below 1e-4 absolute.
+  for (int64_t i = 0; i < y.numel(); ++i) ASSERT_NEAR(y.f32()[i], act[static_cast<size_t>(i)], 1e-4) << i;
+}
+
+TEST(Plan, MlpArenaIsWithinTenPercentOfItsLowerBound) {
+  for (const char* config : {"mlp-tiny", "mlp-scorer"}) {
+    auto s = Session::load(temp_model(config));
+    s->compile(SessionOptions{});
+    const Plan& p = s->plan();
+    const double ratio = static_cast<double>(p.arena_bytes()) / static_cast<double>(p.arena_lower_bound());
+    std::printf("%s: arena %llu B, lower bound %llu B, ratio %.4f\n", config,
+                static_cast<unsigned long long>(p.arena_bytes()),
+                static_cast<unsigned long long>(p.arena_lower_bound()), ratio);
+    EXPECT_LE(ratio, 1.10) << config;
+    EXPECT_GE(p.arena_bytes(), p.arena_lower_bound());
+  }
+}
+
+TEST(Plan, DumpsNameEveryNodeWithItsKernelAndTheTotals) {
+  auto s = Session::load(temp_model("mlp-tiny"));
+  s->compile(SessionOptions{});
+  const Plan& p = s->plan();
+  const std::string table = p.table(), json = p.json();
+  for (const Node& n : p.graph().nodes()) {
+    EXPECT_NE(table.find(n.name), std::string::npos) << n.name;
+    EXPECT_NE(json.find("\"name\":\"" + n.name + "\""), std::string::npos) << n.name;
+  }
+  EXPECT_NE(table.find("lower bound"), std::string::npos);
+  EXPECT_NE(json.find("\"arena_lower_bound_bytes\":" + std::to_string(p.arena_lower_bound())), std::string::npos);
+  EXPECT_NE(json.find("\"kernels\":[\"gemm_f32_"), std::string::npos);
+}
+
+TEST(Session, ForeignLevelIsRefused) {
+  auto s = Session::load(temp_model("mlp-tiny"));
+  SessionOptions o;
+#if defined(__x86_64__)
+  o.level = Level::neon;
+#else
+  o.level = Level::avx2;
+#endif
+  EXPECT_THROW(s->compile(o), Error);
+}
+
+TEST(Session, MalformedHyperParametersAreRejectedWithTheTensorName) {
+  // A file whose hyper-parameters disagree with its tensors: built by hand.
+  ModelWriter w;
+  w.set_string("diffvla_pp.config", "broken");
+  w.set_string("diffvla_pp.graph", "mlp");
+  w.set_i64("diffvla_pp.mlp.rows", 4);
+  w.set_i64("diffvla_pp.mlp.input_dim", 8);
+  w.set_i64("diffvla_pp.mlp.output_dim", 16);
+  w.set_i64_array("diffvla_pp.mlp.hidden_dims", {});
+  std::vector<float> packed(static_cast<size_t>(gemm_f32_packed_size(9, 16)), 0.0f);
+  std::vector<float> bias(16, 0.0f);
+  w.add_tensor("mlp.layers.0.weight", DType::f32, {16, 9}, packed.data(), packed.size() * 4, "gemm_f32_nr16");
+  w.add_tensor("mlp.layers.0.bias", DType::f32, {16}, bias.data(), bias.size() * 4);
+  const std::string path = ::testing::TempDir() + "/broken_" + std::to_string(::getpid()) + ".gguf";
+  w.write(path);
+  auto s = Session::load(path);
+  try {
+    s->compile(SessionOptions{});
+    FAIL() << "expected the shape mismatch to be reported";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("mlp.layers.0.weight"), std::string::npos) << e.what();
+  }
+}
+
+}  // namespace
+}  // namespace dvr
