@@ -19,7 +19,7 @@ enum class DType : uint32_t {
   f16 = 1,
   i8 = 24,
   i32 = 26,
-  u8 = 1000,     // project-specific: raw bytes (block-quantised layouts, images, tables)
+  u8 = 1000,  // project-specific: raw bytes (block-quantised layouts, images, tables)
 };
 
 const char* dtype_name(DType t);
@@ -29,33 +29,48 @@ size_t dtype_size(DType t);
 // A metadata value: a GGUF scalar, string or array of one element type.
 struct MetaValue {
   enum class Kind : uint32_t {
-    u8 = 0, i8 = 1, u16 = 2, i16 = 3, u32 = 4, i32 = 5, f32 = 6, boolean = 7, string = 8,
-    array = 9, u64 = 10, i64 = 11, f64 = 12
+    u8 = 0,
+    i8 = 1,
+    u16 = 2,
+    i16 = 3,
+    u32 = 4,
+    i32 = 5,
+    f32 = 6,
+    boolean = 7,
+    string = 8,
+    array = 9,
+    u64 = 10,
+    i64 = 11,
+    f64 = 12
   };
   Kind kind = Kind::u64;
-  Kind elem = Kind::u64;  // element kind when kind == array
-  int64_t i = 0;          // any integer or boolean scalar
-  uint64_t u = 0;         // u64 scalars above INT64_MAX keep their value here too
-  double f = 0;           // f32 / f64 scalars
-  std::string s;          // strings
-  std::vector<int64_t> ints;          // integer / boolean arrays
-  std::vector<double> floats;         // f32 / f64 arrays
-  std::vector<std::string> strings;   // string arrays
+  Kind elem = Kind::u64;             // element kind when kind == array
+  int64_t i = 0;                     // any integer or boolean scalar
+  uint64_t u = 0;                    // u64 scalars above INT64_MAX keep their value here too
+  double f = 0;                      // f32 / f64 scalars
+  std::string s;                     // strings
+  std::vector<int64_t> ints;         // integer / boolean arrays (u64 elements bit-cast)
+  std::vector<double> floats;        // f32 / f64 arrays
+  std::vector<std::string> strings;  // string arrays
 };
+
+// "u8", "i64", "string", "array", ...
+const char* meta_kind_name(MetaValue::Kind k);
 
 struct TensorInfo {
   std::string name;
   DType dtype = DType::f32;
-  std::vector<int64_t> shape;   // logical shape, outermost first (e.g. {out, in} for a Linear)
-  std::string layout;           // how the bytes are arranged; "row_major" or a kernel packing name
-  uint64_t offset = 0;          // from the start of the data section, multiple of 64
+  std::vector<int64_t> shape;  // logical shape, outermost first (e.g. {out, in} for a Linear)
+  std::string layout;          // how the bytes are arranged; "row_major" or a kernel packing name
+  uint64_t offset = 0;         // from the start of the data section, multiple of 64
   uint64_t nbytes = 0;
-  uint32_t crc32 = 0;           // CRC-32 (zlib polynomial) of the tensor's bytes
-  const void* data = nullptr;   // points into the mapping (64-byte aligned)
+  uint32_t crc32 = 0;          // CRC-32 (zlib polynomial) of the tensor's bytes
+  const void* data = nullptr;  // points into the mapping (64-byte aligned)
 };
 
 struct OpenOptions {
   bool verify_checksums = true;  // check every tensor's CRC-32 at open
+  int threads = 0;               // threads verifying checksums; 0: the OpenMP default
 };
 
 class ModelFile {
@@ -74,11 +89,14 @@ class ModelFile {
   const std::map<std::string, MetaValue>& metadata() const { return meta_; }
   const MetaValue* find_meta(const std::string& key) const;
   // Typed getters: throw dvr::Error "metadata key 'k' is missing" / "... has kind X, expected Y".
+  // get_int accepts every integer kind and bool; get_float f32 and f64.
   int64_t get_int(const std::string& key) const;
+  bool get_bool(const std::string& key) const;
   double get_float(const std::string& key) const;
   const std::string& get_string(const std::string& key) const;
   std::vector<int64_t> get_int_array(const std::string& key) const;
   std::vector<double> get_float_array(const std::string& key) const;
+  const std::vector<std::string>& get_string_array(const std::string& key) const;
   // Getters with a default for optional keys.
   int64_t get_int(const std::string& key, int64_t def) const;
   double get_float(const std::string& key, double def) const;
@@ -96,6 +114,7 @@ class ModelFile {
 
  private:
   ModelFile() = default;
+  static std::unique_ptr<ModelFile> open_checked(const std::string& path, const OpenOptions& opt);
   std::string path_;
   void* map_ = nullptr;
   uint64_t size_ = 0;
@@ -105,8 +124,13 @@ class ModelFile {
   std::map<std::string, size_t> index_;
 };
 
+// Writes the format byte for byte as the Python writer (weights/python/dvr_model/gguf.py) does:
+// the same calls in the same order give identical files.
 class ModelWriter {
  public:
+  // Setting a key again replaces its value and keeps its place. Keys the format itself writes
+  // (general.architecture, general.alignment, dvr.*) are refused, as are keys that are empty,
+  // longer than 255 bytes or not printable ASCII.
   void set_u32(const std::string& key, uint32_t v);
   void set_i64(const std::string& key, int64_t v);
   void set_f32(const std::string& key, float v);
@@ -116,11 +140,18 @@ class ModelWriter {
   void set_i64_array(const std::string& key, const std::vector<int64_t>& v);
   void set_f32_array(const std::string& key, const std::vector<float>& v);
   void set_string_array(const std::string& key, const std::vector<std::string>& v);
-  // Copies the bytes. Throws dvr::Error if nbytes disagrees with dtype and shape (for u8 blobs
-  // nbytes is free and shape is logical) or the name is already used.
+  // Copies the bytes. A row_major tensor has exactly prod(shape) * dtype_size bytes; any other
+  // layout (packed panels, quantised blocks) has the byte size the layout gives, a whole number
+  // of elements, and `shape` is logical. Throws dvr::Error on a size mismatch, a name already
+  // used, or a name (1..63 bytes) or layout (1..63 bytes of [A-Za-z0-9_.-]) the format cannot
+  // store.
   void add_tensor(const std::string& name, DType dtype, const std::vector<int64_t>& shape,
                   const void* data, size_t nbytes, const std::string& layout = "row_major");
-  // Writes the file atomically (temporary file + rename). Throws dvr::Error on I/O failure.
+  // The same, taking the bytes over instead of copying them.
+  void add_tensor(const std::string& name, DType dtype, const std::vector<int64_t>& shape,
+                  std::vector<unsigned char>&& bytes, const std::string& layout = "row_major");
+  // Writes the file atomically (a temporary file in the same directory, then rename); `path` is
+  // never left half written. Throws dvr::Error on I/O failure.
   void write(const std::string& path) const;
 
  private:
@@ -130,9 +161,13 @@ class ModelWriter {
     std::vector<int64_t> shape;
     std::string layout;
     std::vector<unsigned char> bytes;
+    uint32_t crc32 = 0;
   };
+  void set_meta(const std::string& key, MetaValue v);
   std::vector<std::pair<std::string, MetaValue>> meta_;
+  std::map<std::string, size_t> meta_index_;
   std::vector<PendingTensor> tensors_;
+  std::map<std::string, size_t> tensor_index_;
 };
 
 // CRC-32 (reflected, polynomial 0xEDB88320, as zlib's crc32), continuing from `crc`.

@@ -1,0 +1,116 @@
+"""The Python side of the model file (weights/python/dvr_model): writer and reader."""
+
+import os
+import struct
+import tempfile
+import unittest
+import zlib
+
+import numpy as np
+
+from dvr_model import DType, ModelFile, ModelFileError, ModelWriter
+
+
+def small_writer():
+    w = ModelWriter()
+    w.set_u32("diffvla_pp.llm.n_layers", 2)
+    w.set_f32_array("diffvla_pp.scorer.weights", [4.0, 0.8, 0.01])
+    w.set_string_array("diffvla_pp.cameras", ["CAM_F0", "CAM_B0"])
+    w.add_tensor("w", (np.arange(20, dtype=np.float32) - 7).reshape(4, 5))
+    w.add_tensor("h", np.arange(6, dtype=np.float16))
+    w.add_tensor("blocks", bytes(range(70)), layout="q4_0_x8", shape=(4, 32))
+    return w
+
+
+class DvrModelTest(unittest.TestCase):
+    def setUp(self):
+        self.tmp = tempfile.TemporaryDirectory()
+        self.dir = self.tmp.name
+        self.path = os.path.join(self.dir, "m.dvr")
+        small_writer().write(self.path)
+        with open(self.path, "rb") as f:
+            self.bytes = f.read()
+
+    def tearDown(self):
+        self.tmp.cleanup()
+
+    def open_bytes(self, data):
+        path = os.path.join(self.dir, "bad.dvr")
+        with open(path, "wb") as f:
+            f.write(data)
+        with self.assertRaises(ModelFileError) as cm:
+            ModelFile(path).close()
+        return str(cm.exception)
+
+    def test_round_trip_keeps_metadata_tensors_and_alignment(self):
+        with ModelFile(self.path) as mf:
+            self.assertEqual(mf.metadata["diffvla_pp.llm.n_layers"], 2)
+            self.assertEqual(mf.metadata["diffvla_pp.scorer.weights"],
+                             [4.0, np.float32(0.8).item(), np.float32(0.01).item()])
+            self.assertEqual(mf.metadata["diffvla_pp.cameras"], ["CAM_F0", "CAM_B0"])
+            np.testing.assert_array_equal(mf.array("w"),
+                                          (np.arange(20, dtype=np.float32) - 7).reshape(4, 5))
+            self.assertEqual(mf.array("h").dtype, np.float16)
+            blocks = mf.tensor("blocks")
+            self.assertEqual((blocks.dtype, blocks.shape, blocks.layout, blocks.nbytes),
+                             (DType.U8, (4, 32), "q4_0_x8", 70))
+            for t in mf.tensors:
+                self.assertEqual(t.offset % 64, 0)
+                self.assertEqual((mf.data_start + t.offset) % 64, 0)
+                # The stored checksum is zlib's CRC-32 of the tensor's bytes.
+                self.assertEqual(t.crc32, zlib.crc32(bytes(mf.tensor_bytes(t))))
+
+    def test_truncation_at_every_byte_is_rejected(self):
+        for n in range(len(self.bytes)):
+            msg = self.open_bytes(self.bytes[:n])
+            self.assertIn("truncated", msg, f"cut at {n}")
+
+    def test_checksum_mismatch_names_the_tensor(self):
+        with ModelFile(self.path) as mf:
+            at = mf.data_start + mf.tensor("h").offset
+        data = bytearray(self.bytes)
+        data[at] ^= 1
+        self.assertIn("tensor 'h' checksum mismatch", self.open_bytes(bytes(data)))
+
+    def test_bad_magic_and_version_are_rejected(self):
+        self.assertIn("not a GGUF file", self.open_bytes(b"GGUX" + self.bytes[4:]))
+        self.assertIn("unsupported GGUF version 2",
+                      self.open_bytes(self.bytes[:4] + struct.pack("<I", 2) + self.bytes[8:]))
+
+    def test_writer_refuses_what_the_format_cannot_store(self):
+        w = ModelWriter()
+        with self.assertRaisesRegex(ModelFileError, "written by the format"):
+            w.set_u32("general.alignment", 32)
+        with self.assertRaisesRegex(ModelFileError, "written by the format"):
+            w.set_string("dvr.tensor.layout", "x")
+        with self.assertRaisesRegex(ModelFileError, "no model file dtype"):
+            w.add_tensor("x", np.zeros(3))  # float64
+        with self.assertRaisesRegex(ModelFileError, "needs 6 x 4"):
+            w.add_tensor("x", np.zeros(4, np.float32), shape=(2, 3))
+        with self.assertRaisesRegex(ModelFileError, "not a whole number"):
+            w.add_tensor("x", b"abc", layout="panel", dtype=DType.F32, shape=(1,))
+        w.add_tensor("x", np.zeros(4, np.float32))
+        with self.assertRaisesRegex(ModelFileError, "already in the file"):
+            w.add_tensor("x", np.zeros(4, np.float32))
+        with self.assertRaisesRegex(ModelFileError, "1 to 63 bytes"):
+            w.add_tensor("n" * 64, np.zeros(4, np.float32))
+
+    def test_failed_write_leaves_nothing_behind(self):
+        w = small_writer()
+        w.add_tensor("late", lambda: b"short", dtype=DType.U8, shape=(8,))
+        target = os.path.join(self.dir, "failed.dvr")
+        with self.assertRaisesRegex(ModelFileError, "produced 5 bytes, expected 8"):
+            w.write(target)
+        self.assertEqual(sorted(os.listdir(self.dir)), ["m.dvr"])
+
+    def test_big_endian_arrays_are_stored_little_endian(self):
+        w = ModelWriter()
+        w.add_tensor("be", np.arange(5, dtype=">i4"))
+        path = os.path.join(self.dir, "be.dvr")
+        w.write(path)
+        with ModelFile(path) as mf:
+            self.assertEqual(bytes(mf.tensor_bytes("be")), np.arange(5, dtype="<i4").tobytes())
+
+
+if __name__ == "__main__":
+    unittest.main()
