@@ -1,0 +1,37 @@
+// AVX2 attention: attention_simd.h over 8-lane vectors. Scores in tiles of 4 query rows x 16
+// keys, p V in tiles of 4 rows x 16 values of d (8 accumulators each).
+#include <immintrin.h>
+
+#include "kernels/attention/attention_simd.h"
+#include "kernels/math/math_avx2.h"
+
+namespace dvr {
+
+namespace {
+
+struct Avx2 {
+  using V = __m256;
+  static constexpr int W = 8;
+  static constexpr int kScoreRows = 4, kScoreVecs = 2;
+  static constexpr int kPvRows = 4, kPvVecs = 2;
+  static V load(const float* p) { return _mm256_loadu_ps(p); }
+  static void store(float* p, V v) { _mm256_storeu_ps(p, v); }
+  static V zero() { return _mm256_setzero_ps(); }
+  static V splat(float f) { return _mm256_set1_ps(f); }
+  static V fmadd(V a, V b, V c) { return _mm256_fmadd_ps(a, b, c); }
+  static V mul(V a, V b) { return _mm256_mul_ps(a, b); }
+  static V add(V a, V b) { return _mm256_add_ps(a, b); }
+  static V sub(V a, V b) { return _mm256_sub_ps(a, b); }
+  static V max(V a, V b) { return _mm256_max_ps(a, b); }
+  static V exp(V a) { return math::exp_f32x8(a); }
+};
+
+}  // namespace
+
+void mha_avx2(const MhaArgs& args, ThreadSlice ts) { attention_simd::mha<Avx2>(args, ts); }
+
+void flash_attention_avx2(const FlashAttentionArgs& args, ThreadSlice ts) {
+  attention_simd::flash_attention<Avx2>(args, ts);
+}
+
+}  // namespace dvr

@@ -1,0 +1,6 @@
+list(APPEND DVR_KERNEL_SOURCES attention/attention_scalar.cpp)
+list(APPEND DVR_KERNEL_SOURCES_x86_64 attention/attention_avx2.cpp attention/attention_avx512.cpp)
+dvr_isa_sources(avx2 attention/attention_avx2.cpp)
+dvr_isa_sources(avx512 attention/attention_avx512.cpp)
+list(APPEND DVR_KERNEL_SOURCES_aarch64 attention/attention_neon.cpp)
+dvr_isa_sources(neon attention/attention_neon.cpp)

@@ -1,0 +1,6 @@
+list(APPEND DVR_KERNEL_SOURCES norm/norm_scalar.cpp)
+list(APPEND DVR_KERNEL_SOURCES_x86_64 norm/norm_avx2.cpp norm/norm_avx512.cpp)
+dvr_isa_sources(avx2 norm/norm_avx2.cpp)
+dvr_isa_sources(avx512 norm/norm_avx512.cpp)
+list(APPEND DVR_KERNEL_SOURCES_aarch64 norm/norm_neon.cpp)
+dvr_isa_sources(neon norm/norm_neon.cpp)
