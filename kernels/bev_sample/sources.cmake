@@ -1,0 +1,5 @@
+list(APPEND DVR_KERNEL_SOURCES bev_sample/bev_sample_scalar.cpp)
+list(APPEND DVR_KERNEL_SOURCES_x86_64 bev_sample/bev_sample_avx2.cpp)
+dvr_isa_sources(avx2 bev_sample/bev_sample_avx2.cpp)
+list(APPEND DVR_KERNEL_SOURCES_aarch64 bev_sample/bev_sample_neon.cpp)
+dvr_isa_sources(neon bev_sample/bev_sample_neon.cpp)

@@ -1,0 +1,6 @@
+list(APPEND DVR_KERNEL_SOURCES msda/msda_scalar.cpp msda/msda_cameras_plan.cpp)
+list(APPEND DVR_KERNEL_SOURCES_x86_64 msda/msda_avx2.cpp msda/msda_avx512.cpp)
+dvr_isa_sources(avx2 msda/msda_avx2.cpp)
+dvr_isa_sources(avx512 msda/msda_avx512.cpp)
+list(APPEND DVR_KERNEL_SOURCES_aarch64 msda/msda_neon.cpp)
+dvr_isa_sources(neon msda/msda_neon.cpp)
