@@ -1,6 +1,14 @@
 #pragma once
 // Shared benchmark support: measured machine peaks (probed once per process, in the same run as the
 // kernels they normalise), counters as fractions of those peaks, and a parallel-region runner.
+//
+// Peaks are measured in-process: each compute probe runs a register-resident loop of independent
+// accumulators (bench/peak_probes.h) on `threads` OpenMP threads, in regions of about 2 ms repeated
+// for about 0.15 s, and reports the best region (timed from a barrier inside the region to the
+// slowest thread's end). The bandwidth probe runs a STREAM triad a = b + s * c over three 128 MiB
+// arrays (384 MiB), counting 12 bytes per element (two reads, one write; the write-allocate read is
+// not counted, as in STREAM), best of several passes. Benchmarks that use these counters run their
+// kernels in OpenMP regions and should register with ->UseRealTime().
 #include <benchmark/benchmark.h>
 
 #include <functional>
@@ -20,17 +28,25 @@ enum class Peak {
   mem_bandwidth,      // GB/s, STREAM-style triad over buffers much larger than the caches
 };
 
+constexpr Peak kAllPeaks[] = {Peak::fp32_avx2,         Peak::fp32_avx512,   Peak::fp32_neon,
+                              Peak::int8_avx2_maddubs, Peak::int8_avx_vnni, Peak::int8_avx512_vnni,
+                              Peak::int8_neon_sdot,    Peak::mem_bandwidth};
+
 const char* peak_name(Peak p);
+// "GFLOP/s", "GOP/s" or "GB/s".
+const char* peak_unit(Peak p);
 // True when this machine can run the probe.
 bool peak_available(Peak p);
-// Measured peak for `threads` threads; probed on first use and cached for the process.
+// Measured peak for `threads` threads; probed on first use and cached for the process. 0 when the
+// probe is not available here.
 double measured_peak(Peak p, int threads);
 
 // Runs fn(ThreadSlice) on `threads` OpenMP threads (one parallel region).
 void run_parallel(int threads, const std::function<void(dvr::ThreadSlice)>& fn);
 
 // Sets rate counters for `work_per_iter` units (FLOPs, ops or bytes) per iteration: a rate counter
-// named `unit` (e.g. "GFLOP/s") and "pct_<peak>" = rate / measured peak * 100.
+// named `unit` (e.g. "GFLOP/s", in units of 1e9 per second) and "pct_<peak>" = rate / measured peak
+// * 100 (omitted when the peak is not available here).
 void set_rate_counters(benchmark::State& state, double work_per_iter, const char* unit, Peak peak,
                        int threads);
 

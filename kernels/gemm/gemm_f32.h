@@ -10,8 +10,15 @@
 // packed size is K * round_up(N, 16) floats.
 //
 // Canonical order (exact profile): acc = +0.0f; for k = 0 .. K-1: acc = fma(A[m,k], W[k,n], acc);
-// then out = acc + bias[n] (when a bias is given), then act(out). SIMD lanes run over n, so blocking
-// over M, N or K never changes a result.
+// then out = acc + bias[n] (when a bias is given), then act(out) with relu(x) = x > 0 ? x : +0 (NaN
+// and -0 give +0). SIMD lanes run over n, so blocking over M, N or K never changes a result: a
+// K block continues the chain from the partial sums it left in C.
+//
+// Blocking (SIMD variants): each thread packs blocks of at most kGemmMc rows x kGemmKc columns of A
+// into its share of the scratch (k-major micro-panels of the register tile's height) and runs the
+// register tiles over the packed block and the weight panels. Threads split the output statically:
+// over column panels when M <= N (every thread reads only its share of W), otherwise over rows.
+#include <algorithm>
 #include <cstddef>
 #include <cstdint>
 
@@ -20,6 +27,8 @@
 namespace dvr {
 
 constexpr int64_t kGemmNR = 16;
+constexpr int64_t kGemmMc = 224;  // most rows of A packed at once per thread
+constexpr int64_t kGemmKc = 256;  // most columns of A (reduction steps) packed at once
 
 enum class GemmAct : uint8_t { none, relu };
 
@@ -32,6 +41,10 @@ struct GemmF32Args {
   float* C = nullptr;
   int64_t ldc = 0;
   GemmAct act = GemmAct::none;
+  // gemm_f32_scratch_bytes(M, N, K, nth) bytes, 64-byte aligned; thread ith uses its own share. May
+  // be nullptr: the SIMD variants then pack one register tile of A at a time on the stack, which
+  // gives the same bytes but re-streams W for every row tile (slow for large M).
+  float* scratch = nullptr;
 };
 
 using GemmF32Fn = void (*)(const GemmF32Args& args, ThreadSlice ts);
@@ -39,6 +52,19 @@ using GemmF32Fn = void (*)(const GemmF32Args& args, ThreadSlice ts);
 // Number of floats in the packed form of a K x N weight.
 inline int64_t gemm_f32_packed_size(int64_t K, int64_t N) {
   return K * ((N + kGemmNR - 1) / kGemmNR) * kGemmNR;
+}
+
+// Floats of scratch one thread uses for an M x K operand A.
+inline int64_t gemm_f32_scratch_floats_per_thread(int64_t M, int64_t K) {
+  const int64_t rows = std::min(M, kGemmMc);
+  const int64_t cols = std::min(std::max<int64_t>(K, 1), kGemmKc);
+  return (std::max<int64_t>(rows, 0) * cols + 15) / 16 * 16;
+}
+
+// Scratch bytes for nth threads (the scalar reference needs none but accepts it).
+inline size_t gemm_f32_scratch_bytes(int64_t M, int64_t N, int64_t K, int nth) {
+  (void)N;
+  return static_cast<size_t>(gemm_f32_scratch_floats_per_thread(M, K) * nth) * sizeof(float);
 }
 
 // Packs a row-major K x N matrix (row stride ldw) into `out` (gemm_f32_packed_size floats).

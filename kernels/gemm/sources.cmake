@@ -1,1 +1,5 @@
 list(APPEND DVR_KERNEL_SOURCES gemm/gemm_f32_scalar.cpp)
+list(APPEND DVR_KERNEL_SOURCES_x86_64 gemm/gemm_f32_avx2.cpp gemm/gemm_f32_avx512.cpp)
+list(APPEND DVR_KERNEL_SOURCES_aarch64 gemm/gemm_f32_neon.cpp)
+dvr_isa_sources(avx2 gemm/gemm_f32_avx2.cpp)
+dvr_isa_sources(avx512 gemm/gemm_f32_avx512.cpp)

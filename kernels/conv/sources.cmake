@@ -1,0 +1,5 @@
+list(APPEND DVR_KERNEL_SOURCES conv/conv2d_f32.cpp conv/conv2d_f32_scalar.cpp)
+list(APPEND DVR_KERNEL_SOURCES_x86_64 conv/conv2d_f32_avx2.cpp conv/conv2d_f32_avx512.cpp)
+list(APPEND DVR_KERNEL_SOURCES_aarch64 conv/conv2d_f32_neon.cpp)
+dvr_isa_sources(avx2 conv/conv2d_f32_avx2.cpp)
+dvr_isa_sources(avx512 conv/conv2d_f32_avx512.cpp)

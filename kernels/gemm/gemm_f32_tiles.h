@@ -1,0 +1,234 @@
+#pragma once
+// The blocking loops shared by the SIMD fp32 GEMM drivers, written once over an ISA description.
+// Included only by ISA files, each instantiating it with its own tile type from an anonymous
+// namespace, so every instantiation is private to the file that compiled it with its flags.
+//
+// An ISA type provides:
+//   kMR          rows of the main register tile; kPanels: its width in 16-column panels
+//   kMc, kKc     rows / reduction steps of one packed A block (kMc a multiple of kMR, <= kGemmMc;
+//                kKc <= kGemmKc)
+//   kMaxPanels   widest tile used anywhere
+//   tail_panels(r)  width of the tile for the r < kMR leftover rows of a block
+//   tile<R, P>(const GemmTileArgs&)  one R x 16P output tile over one K block
+#include <array>
+#include <cstdint>
+#include <utility>
+
+#include "kernels/gemm/gemm_f32_blocked.h"
+
+namespace dvr {
+
+struct GemmTileArgs {
+  const float* a;          // packed A: R rows x kc, a[k * R + i]
+  const float* w;          // first panel, at reduction step k0
+  int64_t w_panel_stride;  // floats from one panel to the next (K * 16)
+  int64_t kc;
+  float* c;
+  int64_t ldc;
+  int64_t cols;      // valid columns from c: 1 .. 16P
+  const float* add;  // addend for row 0, column 0 of the tile, or nullptr
+  int64_t add_ld;
+  bool accumulate;  // continue the chain from the partial sums in c
+  bool finish;      // last K block: apply the addend and the activation
+  GemmAct act;
+};
+
+using GemmTileFn = void (*)(const GemmTileArgs&);
+
+namespace gemm_tiles {
+
+template <class Isa, int R, int P>
+constexpr GemmTileFn entry() {
+  if constexpr (R >= 1 && P >= 1 &&
+                ((R == Isa::kMR && P <= Isa::kPanels) ||
+                 (R < Isa::kMR && P <= Isa::tail_panels(R)))) {
+    return &Isa::template tile<R, P>;
+  } else {
+    return nullptr;
+  }
+}
+
+template <class Isa, int R, size_t... Ps>
+constexpr std::array<GemmTileFn, Isa::kMaxPanels + 1> row(std::index_sequence<Ps...>) {
+  return {entry<Isa, R, static_cast<int>(Ps)>()...};
+}
+
+template <class Isa, size_t... Rs>
+constexpr std::array<std::array<GemmTileFn, Isa::kMaxPanels + 1>, Isa::kMR + 1> table(
+    std::index_sequence<Rs...>) {
+  return {row<Isa, static_cast<int>(Rs)>(std::make_index_sequence<Isa::kMaxPanels + 1>{})...};
+}
+
+}  // namespace gemm_tiles
+
+// One register tile of a K block: rows [i, i + r) of the packed A block, panels [p, p + np); it
+// also prefetches lines [w_line0, w_line1) of the next panel group's weights (w_next).
+struct TileJob {
+  int r = 0;
+  int64_t i = 0, p = 0;
+  int np = 0;
+  const float* w_next = nullptr;
+  int64_t w_line0 = 0, w_line1 = 0;
+  int np_next = 0;  // > 0: also prefetch C rows [i, i + r) of panels [p + np, p + np + np_next)
+};
+
+// A prefetch the optimiser keeps: a loop whose body only prefetches has no side effects in the
+// C++ sense, and GCC deletes such loops (-ffinite-loops).
+template <int kLocality>
+static inline void prefetch_line(const float* p) {
+  __builtin_prefetch(p, 0, kLocality);
+  __asm__ volatile("" : : "r"(p));
+}
+
+template <class Isa>
+void prefetch_c(const GemmF32BlockedArgs& g, int64_t ic, int rows, int64_t i, int64_t p, int np) {
+  const int64_t cols = std::min<int64_t>(np * kGemmNR, g.N - p * kGemmNR);
+  const float* c = g.C + (ic + i) * g.ldc + p * kGemmNR;
+  for (int r = 0; r < rows; ++r) {
+    for (int64_t off = 0; off < cols; off += kGemmNR) prefetch_line<3>(c + r * g.ldc + off);
+    prefetch_line<3>(c + r * g.ldc + cols - 1);
+  }
+}
+
+template <class Isa>
+void gemm_f32_blocked_driver(const GemmF32BlockedArgs& g, ThreadSlice ts) {
+  static constexpr auto kTiles = gemm_tiles::table<Isa>(std::make_index_sequence<Isa::kMR + 1>{});
+  if (g.M <= 0 || g.N <= 0) return;
+  const int64_t panels = (g.N + kGemmNR - 1) / kGemmNR;
+  Range rows{0, g.M}, cols{0, panels};
+  if (g.M <= g.N && panels >= ts.nth) {
+    cols = split_range(panels, ts, Isa::kPanels);
+  } else {
+    rows = split_range(g.M, ts, Isa::kMR);
+  }
+  if (rows.empty() || cols.empty()) return;
+
+  alignas(64) float tile_pack[Isa::kMR * Isa::kKc];
+  float* apack = tile_pack;
+  int64_t mc_max = Isa::kMR;
+  if (g.scratch) {
+    apack = g.scratch + ts.ith * gemm_f32_scratch_floats_per_thread(g.M, g.K);
+    mc_max = Isa::kMc;
+  }
+  const int64_t wps = g.K * kGemmNR;
+
+  for (int64_t ic = rows.begin; ic < rows.end; ic += mc_max) {
+    const int64_t mc = std::min(mc_max, rows.end - ic);
+    const int64_t m_main = mc / Isa::kMR * Isa::kMR;
+    const int tail_rows = static_cast<int>(mc - m_main);
+    for (int64_t pc = 0; pc == 0 || pc < g.K; pc += Isa::kKc) {
+      const int64_t kc = std::min<int64_t>(Isa::kKc, g.K - pc);
+      for (int64_t i = 0; i < mc; i += Isa::kMR) {
+        g.A->pack(ic + i, static_cast<int>(std::min<int64_t>(Isa::kMR, mc - i)), pc, kc,
+                  apack + i * kc);
+      }
+      GemmTileArgs t;
+      t.w_panel_stride = wps;
+      t.kc = kc;
+      t.ldc = g.ldc;
+      t.add_ld = g.add_ld;
+      t.accumulate = pc > 0;
+      t.finish = pc + kc >= g.K;
+      t.act = g.act;
+      // Tiles run one after the other. The partial sums in C are re-read on every K block, and a
+      // thread's C block rarely stays in L2, so each tile prefetches its own rows of the next
+      // panel group's C (used one panel sweep later) and the next tile's C (for the first panel),
+      // and a slice of the next panel group's weights into L2.
+      TileJob pending;
+      bool have_pending = false;
+      auto run = [&](const TileJob& job, const TileJob* next) {
+        if (next) prefetch_c<Isa>(g, ic, next->r, next->i, next->p, next->np);
+        if (job.np_next > 0) prefetch_c<Isa>(g, ic, job.r, job.i, job.p + job.np, job.np_next);
+        for (int64_t l = job.w_line0; l < job.w_line1; ++l) {
+          prefetch_line<2>(job.w_next + (l / kc) * wps + (l % kc) * kGemmNR);
+        }
+        t.a = apack + job.i * kc;
+        t.w = g.W_packed + job.p * wps + pc * kGemmNR;
+        t.c = g.C + (ic + job.i) * g.ldc + job.p * kGemmNR;
+        t.cols = std::min<int64_t>(job.np * kGemmNR, g.N - job.p * kGemmNR);
+        t.add = g.add ? g.add + (ic + job.i) * g.add_ld + job.p * kGemmNR : nullptr;
+        kTiles[job.r][job.np](t);
+      };
+      auto submit = [&](const TileJob& job) {
+        if (have_pending) run(pending, &job);
+        pending = job;
+        have_pending = true;
+      };
+      const int64_t main_tiles = m_main / Isa::kMR;
+      for (int64_t p = cols.begin; p < cols.end; p += Isa::kPanels) {
+        const int np = static_cast<int>(std::min<int64_t>(Isa::kPanels, cols.end - p));
+        const int64_t p_next = p + np;
+        const int64_t np_next = std::min<int64_t>(Isa::kPanels, cols.end - p_next);
+        const int64_t w_lines = p_next < cols.end ? np_next * kc : 0;
+        const int64_t lines_per_tile = main_tiles > 0 ? (w_lines + main_tiles - 1) / main_tiles : 0;
+        for (int64_t ti = 0; ti < main_tiles; ++ti) {
+          TileJob job{Isa::kMR,
+                      ti * Isa::kMR,
+                      p,
+                      np,
+                      g.W_packed + p_next * wps + pc * kGemmNR,
+                      std::min(w_lines, ti * lines_per_tile),
+                      std::min(w_lines, (ti + 1) * lines_per_tile),
+                      static_cast<int>(p_next < cols.end ? np_next : 0)};
+          submit(job);
+        }
+      }
+      if (tail_rows > 0) {
+        const int step = Isa::tail_panels(tail_rows);
+        for (int64_t p = cols.begin; p < cols.end; p += step) {
+          submit({tail_rows, m_main, p, static_cast<int>(std::min<int64_t>(step, cols.end - p)),
+                  nullptr, 0, 0, 0});
+        }
+      }
+      if (have_pending) run(pending, nullptr);
+    }
+  }
+}
+
+// A stored row-major with row stride lda, packed into micro-panels.
+template <class Isa>
+class GemmMatrixRows final : public GemmF32RowSource {
+ public:
+  GemmMatrixRows(const float* a, int64_t lda) : a_(a), lda_(lda) {}
+  void pack(int64_t row0, int rows, int64_t k0, int64_t kc, float* dst) const override {
+    if (rows == Isa::kMR) {
+      pack_rows<Isa::kMR>(row0, k0, kc, dst);
+      return;
+    }
+    for (int i = 0; i < rows; ++i) {
+      const float* src = a_ + (row0 + i) * lda_ + k0;
+      for (int64_t k = 0; k < kc; ++k) dst[k * rows + i] = src[k];
+    }
+  }
+
+ private:
+  template <int R>
+  void pack_rows(int64_t row0, int64_t k0, int64_t kc, float* dst) const {
+    const float* src = a_ + row0 * lda_ + k0;
+    for (int64_t k = 0; k < kc; ++k) {
+      for (int i = 0; i < R; ++i) dst[k * R + i] = src[i * lda_ + k];
+    }
+  }
+  const float* a_;
+  int64_t lda_;
+};
+
+template <class Isa>
+void gemm_f32_matrix_driver(const GemmF32Args& a, ThreadSlice ts) {
+  const GemmMatrixRows<Isa> rows(a.A, a.lda);
+  GemmF32BlockedArgs g;
+  g.M = a.M;
+  g.N = a.N;
+  g.K = a.K;
+  g.A = &rows;
+  g.W_packed = a.W_packed;
+  g.add = a.bias;
+  g.add_ld = 0;
+  g.C = a.C;
+  g.ldc = a.ldc;
+  g.act = a.act;
+  g.scratch = a.scratch;
+  gemm_f32_blocked_driver<Isa>(g, ts);
+}
+
+}  // namespace dvr
