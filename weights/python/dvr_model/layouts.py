@@ -50,7 +50,8 @@ def conv2d_f32_packed_size(c_in, c_out, kh, kw, groups=1):
 
 
 def conv2d_f32(weight_oihw, groups=1):
-    """Packs a PyTorch convolution weight [C_out, C_in / groups, KH, KW] (conv2d_f32_pack_weights)."""
+    """Packs a PyTorch convolution weight [C_out, C_in / groups, KH, KW]
+    (conv2d_f32_pack_weights)."""
     w = np.asarray(weight_oihw, dtype=np.float32)
     c_out, cig, kh, kw = w.shape
     c_in = cig * groups

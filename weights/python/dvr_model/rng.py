@@ -98,3 +98,11 @@ def uniform(seed, name, shape, lo, hi):
     f *= hi - lo
     f += lo
     return f.astype(np.float32).reshape(shape)
+
+
+def mix64_array(z):
+    """mix() applied to every element of a uint64 array (returns a new array)."""
+    z = np.array(z, dtype=np.uint64)
+    with np.errstate(over="ignore"):
+        _mix64_inplace(z, np.empty_like(z))
+    return z

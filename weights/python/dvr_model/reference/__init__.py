@@ -1,0 +1,1 @@
+"""PyTorch reference models (the semantic oracle the runtime is checked against)."""
