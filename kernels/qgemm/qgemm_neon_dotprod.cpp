@@ -1,0 +1,17 @@
+// aarch64 NEON dotprod (indexed sdot) qgemm for q8_0 and q4_0 weights. Tiles:
+// kernels/qgemm/qgemm_neon_tiles.h.
+#include "kernels/qgemm/qgemm.h"
+#include "kernels/qgemm/qgemm_neon_tiles.h"
+#include "kernels/qgemm/qgemm_tiles.h"
+
+namespace dvr {
+
+void qgemm_q8_0_neon_dotprod(const QGemmArgs& a, ThreadSlice ts) {
+  qgemm_detail::run_tiles<qgemm_detail::NeonTiles<QWeightType::q8_0, true>>(a, ts);
+}
+
+void qgemm_q4_0_neon_dotprod(const QGemmArgs& a, ThreadSlice ts) {
+  qgemm_detail::run_tiles<qgemm_detail::NeonTiles<QWeightType::q4_0, true>>(a, ts);
+}
+
+}  // namespace dvr
