@@ -44,6 +44,14 @@ macro(dvr_find_dependencies)
   find_package(Threads REQUIRED)
   find_package(OpenMP REQUIRED COMPONENTS CXX)
 
+  # A cross build takes OpenCV, oneDNN and Google Benchmark from the sysroot that the toolchain
+  # file points at (toolchains/aarch64-linux-gnu.cmake sets DVR_SYSROOT and DVR_SYSROOT_READY).
+  if(CMAKE_CROSSCOMPILING AND NOT DVR_KERNELS_ONLY AND DEFINED DVR_SYSROOT_READY
+     AND NOT DVR_SYSROOT_READY)
+    message(FATAL_ERROR "No arm64 sysroot at ${DVR_SYSROOT}: run scripts/arm64_sysroot.sh "
+                        "(or configure with -DDVR_KERNELS_ONLY=ON for the kernels alone)")
+  endif()
+
   find_path(DVR_EIGEN_INCLUDE Eigen/Core PATHS /usr/include/eigen3 PATH_SUFFIXES eigen3
             CMAKE_FIND_ROOT_PATH_BOTH REQUIRED)
   add_library(dvr_eigen INTERFACE)
