@@ -1,0 +1,5 @@
+list(APPEND DVR_KERNEL_SOURCES broadcast/broadcast_scalar.cpp)
+list(APPEND DVR_KERNEL_SOURCES_x86_64 broadcast/broadcast_avx2.cpp)
+dvr_isa_sources(avx2 broadcast/broadcast_avx2.cpp)
+list(APPEND DVR_KERNEL_SOURCES_aarch64 broadcast/broadcast_neon.cpp)
+dvr_isa_sources(neon broadcast/broadcast_neon.cpp)

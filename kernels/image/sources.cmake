@@ -1,0 +1,5 @@
+list(APPEND DVR_KERNEL_SOURCES image/resize_normalize_scalar.cpp)
+list(APPEND DVR_KERNEL_SOURCES_x86_64 image/resize_normalize_avx2.cpp)
+dvr_isa_sources(avx2 image/resize_normalize_avx2.cpp)
+list(APPEND DVR_KERNEL_SOURCES_aarch64 image/resize_normalize_neon.cpp)
+dvr_isa_sources(neon image/resize_normalize_neon.cpp)

@@ -1,0 +1,5 @@
+list(APPEND DVR_KERNEL_SOURCES planning/planning_scalar.cpp)
+list(APPEND DVR_KERNEL_SOURCES_x86_64 planning/planning_avx2.cpp)
+dvr_isa_sources(avx2 planning/planning_avx2.cpp)
+list(APPEND DVR_KERNEL_SOURCES_aarch64 planning/planning_neon.cpp)
+dvr_isa_sources(neon planning/planning_neon.cpp)

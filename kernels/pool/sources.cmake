@@ -1,0 +1,5 @@
+list(APPEND DVR_KERNEL_SOURCES pool/pool_scalar.cpp)
+list(APPEND DVR_KERNEL_SOURCES_x86_64 pool/pool_avx2.cpp)
+dvr_isa_sources(avx2 pool/pool_avx2.cpp)
+list(APPEND DVR_KERNEL_SOURCES_aarch64 pool/pool_neon.cpp)
+dvr_isa_sources(neon pool/pool_neon.cpp)
