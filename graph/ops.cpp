@@ -12,6 +12,12 @@ const std::vector<OpDef>& all_ops() {
   static const std::vector<OpDef> ops = [] {
     std::vector<OpDef> v;
     register_dense_ops(v);
+    register_vision_ops(v);
+    register_tensor_ops(v);
+    register_norm_ops(v);
+    register_attention_ops(v);
+    register_planning_ops(v);
+    register_llm_ops(v);
     return v;
   }();
   return ops;

@@ -48,7 +48,12 @@ void Session::compile(const SessionOptions& options) {
   po.threads = threads;
   po.profile = options.profile;
   po.level = level;
-  auto plan = std::make_unique<Plan>(Plan::compile(build_graph(*model_), po));
+  BuildOptions bo;
+  bo.calibration = options.calibration;
+  bo.level = level;
+  bo.drivable_mask_size = options.drivable_mask_size;
+  bo.expose_intermediates = options.expose_intermediates;
+  auto plan = std::make_unique<Plan>(Plan::compile(build_graph(*model_, bo), po));
 
   const uint64_t arena_bytes = (plan->arena_bytes() + 63) / 64 * 64;
   std::unique_ptr<void, ArenaFree> arena(arena_bytes ? std::aligned_alloc(64, arena_bytes) : nullptr);

@@ -5,8 +5,10 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <utility>
 #include <vector>
 
+#include "graph/calibration.h"
 #include "graph/plan.h"
 #include "kernels/core/level.h"
 #include "kernels/core/profile.h"
@@ -21,6 +23,13 @@ struct SessionOptions {
   Profile profile = Profile::exact;
   std::optional<Level> level;            // default: the best level this CPU supports
   bool profiling = false;                // time every node of every run
+  // The scene's camera calibration; default: the rig stored in the model file.
+  std::optional<Calibration> calibration;
+  // E2E: the caller supplies the drivable-area mask (input "drivable_mask", u8 [h, w], drivable
+  // where non-zero) instead of the built-in network (graph/builders/builder.h).
+  std::optional<std::pair<int64_t, int64_t>> drivable_mask_size;
+  // E2E: also expose intermediate tensors as outputs (graph/builders/builder.h).
+  bool expose_intermediates = false;
 };
 
 // A typed view of an arena tensor (an input to fill or an output to read).

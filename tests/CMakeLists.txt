@@ -7,7 +7,7 @@ function(dvr_add_test name)
 endfunction()
 
 add_library(dvr_test_support INTERFACE)
-if(CMAKE_CROSSCOMPILING)
+if(CMAKE_CROSSCOMPILING_EMULATOR)
   # Under qemu the sweeps are cut down (emulation is ~55x slower); the shapes still cover every
   # tail and remainder case.
   target_compile_definitions(dvr_test_support INTERFACE DVR_TEST_EMULATED=1)
@@ -15,3 +15,91 @@ endif()
 target_link_libraries(dvr_test_support INTERFACE dvr_kernels OpenMP::OpenMP_CXX Threads::Threads)
 
 dvr_add_test(test_core kernels/test_core.cpp)
+dvr_add_test(test_msda kernels/test_msda.cpp)
+dvr_add_test(test_bev_sample kernels/test_bev_sample.cpp)
+dvr_add_test(test_gemm_f32 kernels/test_gemm_f32.cpp)
+dvr_add_test(test_conv2d_f32 kernels/test_conv2d_f32.cpp)
+dvr_add_test(test_patch_embed_f32 kernels/test_patch_embed_f32.cpp)
+dvr_add_test(test_qgemm kernels/test_qgemm.cpp)
+if(DVR_ARCH STREQUAL "x86_64")
+  dvr_add_test(test_math kernels/test_math.cpp kernels/math_probe_avx2.cpp kernels/math_probe_avx512.cpp)
+  dvr_isa_sources(avx2 kernels/math_probe_avx2.cpp)
+  dvr_isa_sources(avx512 kernels/math_probe_avx512.cpp)
+else()
+  dvr_add_test(test_math kernels/test_math.cpp kernels/math_probe_neon.cpp)
+endif()
+dvr_add_test(test_norm kernels/test_norm.cpp)
+dvr_add_test(test_elementwise kernels/test_elementwise.cpp)
+dvr_add_test(test_attention kernels/test_attention.cpp)
+dvr_add_test(test_resize_normalize kernels/test_resize_normalize.cpp)
+dvr_add_test(test_pool kernels/test_pool.cpp)
+dvr_add_test(test_broadcast kernels/test_broadcast.cpp)
+dvr_add_test(test_layout kernels/test_layout.cpp)
+dvr_add_test(test_planning kernels/test_planning.cpp)
+
+if(NOT DVR_KERNELS_ONLY)
+  dvr_add_test(test_memory_plan graph/test_memory_plan.cpp)
+  target_link_libraries(test_memory_plan PRIVATE dvr_graph)
+  dvr_add_test(test_ops graph/test_ops.cpp)
+  target_link_libraries(test_ops PRIVATE dvr_graph)
+  dvr_add_test(test_session runtime/test_session.cpp)
+  target_link_libraries(test_session PRIVATE dvr_runtime)
+  dvr_add_test(test_e2e runtime/test_e2e.cpp)
+  target_link_libraries(test_e2e PRIVATE dvr_runtime)
+  # Agreement with the PyTorch reference: the fixture exports the tiny model with the Python tools
+  # (run on the build host, also in a cross build), the test runs it on the golden scene.
+  dvr_add_test(test_e2e_golden runtime/test_e2e_golden.cpp)
+  target_link_libraries(test_e2e_golden PRIVATE dvr_runtime dvr_opencv)
+  add_test(NAME e2e_tiny_export
+           COMMAND /usr/bin/python3 -m dvr_model export-e2e --config tiny --seed 1
+                   --out ${CMAKE_CURRENT_BINARY_DIR}/e2e_tiny_seed1.dvr)
+  set_tests_properties(e2e_tiny_export PROPERTIES FIXTURES_SETUP e2e_tiny_model
+                       ENVIRONMENT PYTHONPATH=${PROJECT_SOURCE_DIR}/weights/python)
+  set_tests_properties(test_e2e_golden PROPERTIES FIXTURES_REQUIRED e2e_tiny_model
+                       ENVIRONMENT "DVR_E2E_MODEL=${CMAKE_CURRENT_BINARY_DIR}/e2e_tiny_seed1.dvr;DVR_E2E_GOLDEN_DIR=${PROJECT_SOURCE_DIR}/tests/golden/e2e_tiny")
+  # The medium golden (full widths, V = 8192; ~90 GFLOP per cycle): natively only, its scene
+  # rendered by the Python tools.
+  if(NOT CMAKE_CROSSCOMPILING_EMULATOR)
+    add_test(NAME e2e_medium_export
+             COMMAND /usr/bin/python3 -m dvr_model export-e2e --config medium --seed 1
+                     --out ${CMAKE_CURRENT_BINARY_DIR}/e2e_medium_seed1.dvr)
+    add_test(NAME e2e_medium_scene
+             COMMAND /usr/bin/python3 -m dvr_model scene --config medium
+                     --out ${CMAKE_CURRENT_BINARY_DIR}/e2e_medium_scene)
+    set_tests_properties(e2e_medium_export e2e_medium_scene PROPERTIES FIXTURES_SETUP e2e_medium
+                         ENVIRONMENT PYTHONPATH=${PROJECT_SOURCE_DIR}/weights/python)
+    add_test(NAME test_e2e_golden_medium COMMAND test_e2e_golden --gtest_color=no)
+    set_tests_properties(test_e2e_golden_medium PROPERTIES FIXTURES_REQUIRED e2e_medium
+                         ENVIRONMENT "DVR_E2E_MODEL=${CMAKE_CURRENT_BINARY_DIR}/e2e_medium_seed1.dvr;DVR_E2E_GOLDEN_DIR=${PROJECT_SOURCE_DIR}/tests/golden/e2e_medium;DVR_E2E_SCENE_DIR=${CMAKE_CURRENT_BINARY_DIR}/e2e_medium_scene")
+  endif()
+  dvr_add_test(test_model_file weights/test_model_file.cpp)
+  target_link_libraries(test_model_file PRIVATE dvr_weights)
+  dvr_add_test(test_layouts_python weights/test_layouts_python.cpp)
+  target_link_libraries(test_layouts_python PRIVATE dvr_weights)
+  dvr_add_test(test_vla_layouts_python weights/test_vla_layouts_python.cpp)
+  target_link_libraries(test_vla_layouts_python PRIVATE dvr_weights)
+  # The x86 toolchain file sets CMAKE_SYSTEM_NAME, which marks even the native build as cross
+  # compiling; an emulator is what says the binaries cannot run here directly.
+  if(NOT CMAKE_CROSSCOMPILING_EMULATOR)
+    add_test(NAME test_model_file_python
+             COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/weights/test_dvr_model.py)
+    add_test(NAME test_model_file_cross
+             COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/weights/model_file_cross.py
+                     $<TARGET_FILE:test_model_file>)
+    add_test(NAME test_e2e_reference_python
+             COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/weights/test_e2e_reference.py)
+    add_test(NAME test_layouts_cross
+             COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/weights/layouts_cross.py
+                     $<TARGET_FILE:test_layouts_python>)
+    set_tests_properties(test_model_file_python test_model_file_cross test_e2e_reference_python
+                         test_layouts_cross PROPERTIES
+                         ENVIRONMENT PYTHONPATH=${PROJECT_SOURCE_DIR}/weights/python)
+    add_test(NAME test_vla_layouts_cross
+             COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/weights/vla_layouts_cross.py
+                     $<TARGET_FILE:test_vla_layouts_python>)
+    add_test(NAME test_vla_reference_python
+             COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/weights/test_vla_reference.py)
+    set_tests_properties(test_vla_layouts_cross test_vla_reference_python PROPERTIES
+                         ENVIRONMENT PYTHONPATH=${PROJECT_SOURCE_DIR}/weights/python)
+  endif()
+endif()

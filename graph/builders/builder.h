@@ -2,13 +2,42 @@
 // Graph builders: assemble the graph a model file describes from its hyper-parameters
 // (`diffvla_pp.*` metadata). Every shape comes from the file; a file whose tensors disagree with its
 // hyper-parameters is rejected with a message naming the tensor.
+#include <optional>
+#include <utility>
+
+#include "graph/calibration.h"
 #include "graph/ir.h"
+#include "kernels/core/level.h"
 #include "weights/model_file.h"
 
 namespace dvr {
 
-// Dispatches on `diffvla_pp.graph` (e.g. "mlp").
-Graph build_graph(const ModelFile& model);
+struct BuildOptions {
+  // Replaces the camera rig stored in the file (cameras the graph uses must all be present).
+  std::optional<Calibration> calibration;
+  // ISA level of the kernels that compute compile-time constants. Their exact variants give the
+  // same bytes at every level; this only chooses how fast the constants are made.
+  Level level = Level::scalar;
+  // E2E: a drivable-area mask the caller supplies replaces the built-in network in the projection
+  // filter. The graph then takes the input "drivable_mask" (u8 [h, w] of this (h, w), drivable where
+  // non-zero) and has no "drivable_logits" output.
+  std::optional<std::pair<int64_t, int64_t>> drivable_mask_size;
+  // E2E: also expose intermediate tensors as outputs, for comparisons with the reference:
+  // "input.<CAM>" [1, H, W, 3] (preprocessed camera inputs), "drivable_input" [1, h, w, 3],
+  // "neck_values" [N, S, d], "agent_features" [A, d].
+  bool expose_intermediates = false;
+};
+
+// Dispatches on `diffvla_pp.graph` ("mlp", "diffvla_pp").
+Graph build_graph(const ModelFile& model, const BuildOptions& options = {});
+
+// The E2E branch of DiffVLA++ (weights/E2E.md). Inputs: image.<CAM> (u8 [h, w, 3] at the camera's
+// native size) for every E2E camera and the drivable-area camera, ego_status (f32 [32]) and, when
+// asked for, drivable_mask. Outputs: bev, agent_boxes, agent_logits, seg_logits, plan_features,
+// traj_pred, scores, rank_score, drivable_logits, the filter (filter.keep u8 [V], filter.counts
+// i32 [kept, dropped], filter.all_dropped) and the choice (choice.index, choice.trajectory,
+// choice.score, choice.topk: best first, -1 past the number of candidates).
+Graph build_e2e(const ModelFile& model, const BuildOptions& options);
 
 // A stack of Linear(+ReLU) layers: input "x" [rows, input_dim] -> output "y" [rows, output_dim].
 // Keys: diffvla_pp.mlp.{rows, input_dim, hidden_dims, output_dim}; tensors

@@ -63,6 +63,11 @@ Cost cost_linear(const Node& n, const Graph& g) {
   return c;
 }
 
+uint64_t scratch_linear(const Node& n, const Graph& g, int threads) {
+  const Tensor& w = g.tensor(n.inputs[1]);
+  return gemm_f32_scratch_bytes(rows_of(g.tensor(n.inputs[0])), w.shape[0], w.shape[1], threads);
+}
+
 class LinearStep : public Step {
  public:
   LinearStep(GemmF32Fn fn, const GemmF32Args& args) : fn_(fn), args_(args) {}
@@ -87,6 +92,7 @@ std::unique_ptr<Step> bind_linear(const BindContext& c) {
   a.C = static_cast<float*>(c.out[0]);
   a.ldc = a.N;
   a.act = parse_act(c.node);
+  a.scratch = static_cast<float*>(c.scratch);
   return std::make_unique<LinearStep>(c.kernels.gemm_f32, a);
 }
 
@@ -98,6 +104,7 @@ void register_dense_ops(std::vector<OpDef>& ops) {
   linear.infer = infer_linear;
   linear.cost = cost_linear;
   linear.kernels = {"gemm_f32"};
+  linear.scratch_bytes = scratch_linear;
   linear.bind = bind_linear;
   ops.push_back(linear);
 }

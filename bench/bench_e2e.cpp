@@ -1,0 +1,194 @@
+// The E2E branch end to end (graph/builders/e2e.cpp) on synthetic models (runtime/model_gen.cpp):
+// one planning cycle per iteration at the host's best level, 1 and 2 threads. Counters: GFLOP/s of
+// the plan's arithmetic and the share of the cycle each stage takes (from the session's per-node
+// timings). Kernels the branch adds, alone: preprocessing (output values per second at the
+// full-size camera shape, 1920 x 1080 -> 704 x 256) and the VoVNet eSE gate and average pool.
+#include <unistd.h>
+
+#include <cstdio>
+#include <cstring>
+#include <map>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "bench/bench_util.h"
+#include "kernels/broadcast/broadcast.h"
+#include "kernels/image/resize_normalize.h"
+#include "kernels/pool/pool.h"
+#include "kernels/registry.h"
+#include "runtime/model_gen.h"
+#include "runtime/session.h"
+
+namespace dvr::bench {
+namespace {
+
+// Synthetic model files, written on first use and removed when the process ends.
+class ModelFiles {
+ public:
+  ~ModelFiles() {
+    for (const auto& entry : paths_) std::remove(entry.second.c_str());
+  }
+  const std::string& path(const std::string& config) {
+    auto it = paths_.find(config);
+    if (it == paths_.end()) {
+      const std::string p = "/tmp/bench_" + config + "_" + std::to_string(::getpid()) + ".gguf";
+      generate_model(config, p, 3);
+      it = paths_.emplace(config, p).first;
+    }
+    return it->second;
+  }
+
+ private:
+  std::map<std::string, std::string> paths_;
+};
+
+const std::string& model_path(const std::string& config) {
+  static ModelFiles files;
+  return files.path(config);
+}
+
+void fill_inputs(Session& s) {
+  SplitMix64 rng(5);
+  for (const std::string& name : s.input_names()) {
+    TensorRef r = s.input(name);
+    if (r.desc->dtype == DType::u8) {
+      uint8_t* p = static_cast<uint8_t*>(r.data);
+      for (int64_t i = 0; i < r.numel(); ++i) p[i] = static_cast<uint8_t>(rng.next() >> 56);
+    } else {
+      for (int64_t i = 0; i < r.numel(); ++i) r.f32()[i] = rng.uniform(-1.0f, 1.0f);
+    }
+  }
+}
+
+// The stage a node belongs to, from its name.
+std::string stage_of(const std::string& node) {
+  const size_t slash = node.find('/');
+  const std::string n = slash == std::string::npos ? node : node.substr(slash + 1);
+  for (const char* s :
+       {"e2e.preprocess", "e2e.backbone", "e2e.neck", "e2e.encoder", "e2e.bev", "e2e.agents",
+        "e2e.seg", "e2e.plan", "e2e.scorer", "e2e.drivable", "e2e.filter", "e2e.choice"}) {
+    if (n.rfind(s, 0) == 0) return std::string(s).substr(4);
+  }
+  return "other";
+}
+
+void BM_e2e_cycle(benchmark::State& state, const std::string& config) {
+  const int threads = static_cast<int>(state.range(0));
+  auto s = Session::load(model_path(config));
+  SessionOptions o;
+  o.threads = threads;
+  o.profiling = true;
+  s->compile(o);
+  fill_inputs(*s);
+  s->run();
+  std::map<std::string, double> stage_ms;
+  double total_ms = 0;
+  for (auto _ : state) {
+    s->run();
+    for (size_t i = 0; i < s->node_ms().size(); ++i)
+      stage_ms[stage_of(s->plan().graph().nodes()[i].name)] += s->node_ms()[i];
+    total_ms += s->last_run_ms();
+  }
+  const double flops = s->plan().total_flops();
+  state.counters["GFLOP/s"] = benchmark::Counter(
+      flops * static_cast<double>(state.iterations()) * 1e-9, benchmark::Counter::kIsRate);
+  state.counters["GFLOP"] = flops * 1e-9;
+  state.counters["arena_MiB"] = static_cast<double>(s->plan().arena_bytes()) / (1 << 20);
+  for (const auto& [stage, ms] : stage_ms) state.counters["pct_" + stage] = 100.0 * ms / total_ms;
+  state.SetLabel(std::string(level_name(s->plan().options().level)));
+}
+
+void BM_resize_normalize(benchmark::State& state, const KernelVariant* v) {
+  ResizeNormalizeArgs a;
+  a.in_h = 1080;
+  a.in_w = 1920;
+  a.out_h = 256;
+  a.out_w = 704;
+  std::vector<uint8_t> image(static_cast<size_t>(a.in_h) * a.in_w * 3);
+  for (size_t i = 0; i < image.size(); ++i) image[i] = static_cast<uint8_t>(i * 131 + (i >> 10));
+  const float mean[3] = {123.675f, 116.28f, 103.53f}, stddev[3] = {58.395f, 57.12f, 57.375f};
+  std::vector<float> out(static_cast<size_t>(a.out_h) * a.out_w * 3);
+  std::vector<float> scratch(resize_normalize_scratch_bytes(a.out_w, 1) / sizeof(float));
+  a.image = image.data();
+  a.mean = mean;
+  a.stddev = stddev;
+  a.out = out.data();
+  a.scratch = scratch.data();
+  for (auto _ : state) {
+    v->as<ResizeNormalizeFn>()(a, {0, 1});
+    benchmark::ClobberMemory();
+  }
+  state.counters["Gvalue/s"] = benchmark::Counter(
+      static_cast<double>(out.size()) * static_cast<double>(state.iterations()) * 1e-9,
+      benchmark::Counter::kIsRate);
+}
+
+// The eSE pieces of a VoVNet block at full-size shapes (stage 1: 64 x 176 x 256, stage 4:
+// 16 x 44 x 1024): GB/s of the bytes each kernel must move and % of the measured bandwidth.
+struct MapShape {
+  int64_t H, W, C;
+};
+
+void BM_global_avg_pool(benchmark::State& state, const KernelVariant* v, MapShape m) {
+  const int threads = static_cast<int>(state.range(0));
+  std::vector<float> x(static_cast<size_t>(m.H * m.W * m.C), 0.5f), y(static_cast<size_t>(m.C));
+  const GlobalAvgPoolArgs a{1, m.H * m.W, m.C, x.data(), y.data()};
+  for (auto _ : state) {
+    run_parallel(threads, [&](ThreadSlice ts) { v->as<GlobalAvgPoolFn>()(a, ts); });
+    benchmark::ClobberMemory();
+  }
+  set_rate_counters(state, static_cast<double>(x.size() * 4), "GB/s", Peak::mem_bandwidth, threads);
+}
+
+void BM_channel_gate(benchmark::State& state, const KernelVariant* v, MapShape m) {
+  const int threads = static_cast<int>(state.range(0));
+  std::vector<float> x(static_cast<size_t>(m.H * m.W * m.C), 0.5f), r(x.size(), 0.25f);
+  std::vector<float> g(static_cast<size_t>(m.C), 1.0f), y(x.size());
+  const ChannelGateArgs a{1, m.H * m.W, m.C, x.data(), g.data(), r.data(), y.data()};
+  for (auto _ : state) {
+    run_parallel(threads, [&](ThreadSlice ts) { v->as<ChannelGateFn>()(a, ts); });
+    benchmark::ClobberMemory();
+  }
+  set_rate_counters(state, static_cast<double>(x.size() * 12), "GB/s", Peak::mem_bandwidth,
+                    threads);
+}
+
+const bool registered = [] {
+  for (const char* config : {"e2e-tiny-synthetic", "e2e-medium-synthetic"})
+    benchmark::RegisterBenchmark((std::string("BM_e2e_cycle/") + config).c_str(), BM_e2e_cycle,
+                                 std::string(config))
+        ->Arg(1)
+        ->Arg(2)
+        ->Unit(benchmark::kMillisecond)
+        ->UseRealTime();
+  static const std::vector<KernelVariant> variants = host_exact_variants("resize_normalize");
+  for (const KernelVariant& v : variants)
+    benchmark::RegisterBenchmark((std::string("BM_resize_normalize/") + v.name).c_str(),
+                                 BM_resize_normalize, &v)
+        ->Unit(benchmark::kMillisecond);
+  static const std::vector<KernelVariant> pools = host_exact_variants("global_avg_pool");
+  static const std::vector<KernelVariant> gates = host_exact_variants("channel_gate");
+  for (const MapShape m : {MapShape{64, 176, 256}, MapShape{16, 44, 1024}}) {
+    const std::string shape =
+        std::to_string(m.H) + "x" + std::to_string(m.W) + "x" + std::to_string(m.C);
+    for (const KernelVariant& v : pools)
+      benchmark::RegisterBenchmark(("BM_global_avg_pool/" + shape + "/" + v.name).c_str(),
+                                   BM_global_avg_pool, &v, m)
+          ->Arg(1)
+          ->Arg(2)
+          ->UseRealTime();
+    for (const KernelVariant& v : gates)
+      benchmark::RegisterBenchmark(("BM_channel_gate/" + shape + "/" + v.name).c_str(),
+                                   BM_channel_gate, &v, m)
+          ->Arg(1)
+          ->Arg(2)
+          ->UseRealTime();
+  }
+  return true;
+}();
+
+}  // namespace
+}  // namespace dvr::bench
+
+BENCHMARK_MAIN();
