@@ -1,7 +1,13 @@
-add_library(dvr_runtime STATIC session.cpp model_gen.cpp)
+# The session (no OpenCV: what an ECU links) ...
+add_library(dvr_runtime STATIC session.cpp model_gen.cpp planning_result.cpp json_value.cpp)
 dvr_project_target(dvr_runtime)
 target_link_libraries(dvr_runtime PUBLIC dvr_graph OpenMP::OpenMP_CXX Threads::Threads)
 
+# ... and scene folders and pictures (image decoding and drawing with OpenCV).
+add_library(dvr_scene STATIC scene.cpp viz.cpp)
+dvr_project_target(dvr_scene)
+target_link_libraries(dvr_scene PUBLIC dvr_runtime dvr_opencv)
+
 add_executable(diffvla cli/diffvla.cpp cli/args.cpp)
 dvr_project_target(diffvla)
-target_link_libraries(diffvla PRIVATE dvr_runtime)
+target_link_libraries(diffvla PRIVATE dvr_scene)

@@ -13,7 +13,10 @@
 #include "kernels/core/error.h"
 #include "runtime/cli/args.h"
 #include "runtime/model_gen.h"
+#include "runtime/planning_result.h"
+#include "runtime/scene.h"
 #include "runtime/session.h"
+#include "runtime/viz.h"
 
 namespace dvr {
 namespace {
@@ -25,7 +28,9 @@ const char* kUsage =
     "  inspect FILE [--no-verify]        metadata, tensors, sizes and checksum status of a model file\n"
     "  plan FILE [options] [--json]      compile the plan and print it (per node and totals)\n"
     "  run --model FILE [options]        compile, run and print results and timings\n"
-    "      [--repeat N] [--json OUT]\n"
+    "      [--scene DIR] [--scene-mask]  the scene to plan from (DiffVLA++ models); use its drivable mask\n"
+    "      [--repeat N] [--json OUT]     runs to time after a warm-up; write the result as JSON\n"
+    "      [--viz OUT.png]               BEV with the candidates and the camera view with the trajectory\n"
     "  gen --config NAME --out FILE      write a synthetic model file (--seed N; --list shows configs)\n"
     "  cpu                               CPU features and the ISA levels this machine can run\n"
     "\n"
@@ -164,38 +169,111 @@ void fill_sample_inputs(Session& s) {
   }
 }
 
-int cmd_run(const std::vector<std::string>& argv) {
-  std::set<std::string> options = kPlanOptions;
-  options.insert({"model", "repeat", "json"});
-  Args a(argv, kPlanFlags, options);
-  if (!a.has("model")) throw UsageError{"run needs --model FILE"};
-  const int repeat = a.get_int("repeat", 5);
-  if (repeat < 1) throw UsageError{"--repeat must be at least 1"};
+// Runs the plan `repeat` times after one warm-up run; returns the median cycle time and fills the
+// mean per-node times.
+double timed_runs(Session& s, int repeat, std::vector<double>* node_mean_ms, double* min_ms) {
+  s.run();  // warm-up
+  std::vector<double> total_ms;
+  node_mean_ms->assign(s.plan().nodes().size(), 0.0);
+  for (int r = 0; r < repeat; ++r) {
+    s.run();
+    total_ms.push_back(s.last_run_ms());
+    for (size_t i = 0; i < node_mean_ms->size(); ++i) (*node_mean_ms)[i] += s.node_ms()[i] / repeat;
+  }
+  std::sort(total_ms.begin(), total_ms.end());
+  *min_ms = total_ms.front();
+  return total_ms[total_ms.size() / 2];
+}
+
+void print_plan_summary(const Session& s, const SessionOptions& so, const std::string& model) {
+  const Plan& p = s.plan();
+  std::printf("model     %s (%s)\n", model.c_str(), s.model().get_string("diffvla_pp.config").c_str());
+  std::printf("plan      %zu nodes, %.3f GFLOP, level %s, profile %s, %d threads\n", p.nodes().size(),
+              p.total_flops() / 1e9, level_name(p.options().level), profile_name(p.options().profile),
+              s.threads());
+  std::printf("memory    arena %s (lower bound %s), constants %s, weights mapped %s%s\n",
+              format_bytes(p.arena_bytes()).c_str(), format_bytes(p.arena_lower_bound()).c_str(),
+              format_bytes(p.constant_bytes()).c_str(), format_bytes(p.weight_bytes()).c_str(),
+              so.budget_bytes ? (", budget " + format_bytes(so.budget_bytes)).c_str() : "");
+}
+
+void write_text(const std::string& path, const std::string& text) {
+  std::ofstream f(path);
+  f << text;
+  f.close();
+  if (!f) throw Error("cannot write " + path);
+}
+
+int run_scene(const Args& a, SessionOptions so, int repeat) {
+  if (!a.has("scene")) throw UsageError{"this model plans from camera images: run needs --scene DIR"};
   auto s = Session::load(a.get("model"), !a.has("no-verify"));
-  SessionOptions so = session_options(a);
+  const ModelFile& m = s->model();
+  std::vector<std::string> cameras = m.get_string_array("diffvla_pp.e2e.cameras");
+  const std::string drivable_cam = m.get_string("diffvla_pp.e2e.drivable.camera");
+  if (std::find(cameras.begin(), cameras.end(), drivable_cam) == cameras.end()) cameras.push_back(drivable_cam);
+  const Scene scene = load_scene(a.get("scene"), cameras);
+  so.calibration = scene.calibration;
+  if (a.has("scene-mask")) {
+    auto it = scene.drivable_masks.find(drivable_cam);
+    if (it == scene.drivable_masks.end())
+      throw Error("--scene-mask: scene " + scene.dir + " has no drivable/" + drivable_cam + ".png");
+    so.drivable_mask_size = std::make_pair(it->second.height, it->second.width);
+  }
+  so.profiling = true;
+  s->compile(so);
+  print_plan_summary(*s, so, a.get("model"));
+  std::printf("scene     %s (%zu cameras, command %s%s)\n", scene.dir.c_str(), scene.images.size(),
+              scene.command.c_str(), a.has("scene-mask") ? ", drivable mask from the scene" : "");
+
+  bind_scene(*s, scene);
+  std::vector<double> node_ms;
+  double min_ms = 0;
+  const double median = timed_runs(*s, repeat, &node_ms, &min_ms);
+  const PlanningResult r = read_planning_result(*s);
+  const std::vector<StageTime> stages = stage_times(*s, node_ms);
+
+  std::printf("\nchosen    #%d from %s, score %.6f\n", r.chosen_index, r.source.c_str(), r.chosen_score);
+  std::printf("arbiter   %s\n", r.arbiter_reason.c_str());
+  std::printf("trajectory (x m, y m, heading rad) at 0.5 s steps:\n");
+  for (size_t p = 0; p < r.trajectory.size(); ++p)
+    std::printf("  t=%.1f  %8.3f %8.3f %8.4f\n", 0.5 * static_cast<double>(p + 1), r.trajectory[p][0],
+                r.trajectory[p][1], r.trajectory[p][2]);
+  std::printf("filter    %d kept, %d dropped%s\n", r.kept, r.dropped,
+              r.all_dropped ? " (every candidate would be dropped: none was)" : "");
+  std::printf("\ntop %zu candidates\n  %6s %9s", r.topk.size(), "index", "score");
+  for (const std::string& met : r.metrics) std::printf(" %7s", met.c_str());
+  std::printf("  kept\n");
+  for (const Candidate& c : r.topk) {
+    std::printf("  %6d %9.5f", c.index, c.rank_score);
+    for (float v : c.sub_scores) std::printf(" %7.4f", v);
+    std::printf("  %s\n", c.kept ? "yes" : "no");
+  }
+  std::printf("\nlatency over %d runs: median %.3f ms, min %.3f ms per cycle (mean per stage:", repeat, median,
+              min_ms);
+  for (const StageTime& t : stages) std::printf(" %s %.3f", t.stage.c_str(), t.ms);
+  std::printf(")\n");
+  if (a.has("json")) {
+    write_text(a.get("json"), planning_result_json(*s, r, stages, median));
+    std::printf("wrote %s\n", a.get("json").c_str());
+  }
+  if (a.has("viz")) {
+    write_visualization(a.get("viz"), *s, scene, r);
+    std::printf("wrote %s\n", a.get("viz").c_str());
+  }
+  return 0;
+}
+
+// Synthetic graphs (diffvla gen configs): seeded inputs, output digests and per-node timings.
+int run_synthetic(const Args& a, SessionOptions so, int repeat) {
+  auto s = Session::load(a.get("model"), !a.has("no-verify"));
   so.profiling = true;
   s->compile(so);
   const Plan& p = s->plan();
-  std::printf("model     %s (%s)\n", a.get("model").c_str(), s->model().get_string("diffvla_pp.config").c_str());
-  std::printf("plan      %zu nodes, %.3f GFLOP, level %s, profile %s, %d threads\n", p.nodes().size(),
-              p.total_flops() / 1e9, level_name(p.options().level), profile_name(p.options().profile),
-              s->threads());
-  std::printf("memory    arena %s (lower bound %s), weights mapped %s%s\n", format_bytes(p.arena_bytes()).c_str(),
-              format_bytes(p.arena_lower_bound()).c_str(), format_bytes(p.weight_bytes()).c_str(),
-              so.budget_bytes ? (", budget " + format_bytes(so.budget_bytes)).c_str() : "");
-
+  print_plan_summary(*s, so, a.get("model"));
   fill_sample_inputs(*s);
-  s->run();  // warm-up
-  std::vector<double> total_ms;
-  std::vector<double> node_sum(p.nodes().size(), 0.0);
-  for (int r = 0; r < repeat; ++r) {
-    s->run();
-    total_ms.push_back(s->last_run_ms());
-    for (size_t i = 0; i < node_sum.size(); ++i) node_sum[i] += s->node_ms()[i];
-  }
-  std::vector<double> sorted = total_ms;
-  std::sort(sorted.begin(), sorted.end());
-  const double median = sorted[sorted.size() / 2];
+  std::vector<double> node_ms;
+  double min_ms = 0;
+  const double median = timed_runs(*s, repeat, &node_ms, &min_ms);
 
   JsonWriter j;
   j.begin_object().key("model").value(a.get("model")).key("level").value(level_name(p.options().level));
@@ -220,25 +298,43 @@ int cmd_run(const std::vector<std::string>& argv) {
   }
   j.end_array();
   std::printf("\ntimings over %d runs: median %.3f ms, min %.3f ms (%.2f GFLOP/s at the median)\n", repeat,
-              median, sorted.front(), p.total_flops() / (median * 1e6));
+              median, min_ms, p.total_flops() / (median * 1e6));
   std::printf("  %-28s %-10s %10s %10s  %s\n", "node", "op", "mean ms", "GFLOP/s", "kernel");
   j.key("median_ms").value(median).key("nodes").begin_array();
-  for (size_t i = 0; i < node_sum.size(); ++i) {
+  for (size_t i = 0; i < node_ms.size(); ++i) {
     const Node& n = p.graph().nodes()[i];
-    const double ms = node_sum[i] / repeat;
-    std::printf("  %-28.28s %-10.10s %10.4f %10.2f  %s\n", n.name.c_str(), n.op.c_str(), ms,
-                ms > 0 ? p.nodes()[i].cost.flops / (ms * 1e6) : 0.0,
+    std::printf("  %-28.28s %-10.10s %10.4f %10.2f  %s\n", n.name.c_str(), n.op.c_str(), node_ms[i],
+                node_ms[i] > 0 ? p.nodes()[i].cost.flops / (node_ms[i] * 1e6) : 0.0,
                 p.nodes()[i].variants.empty() ? "-" : p.nodes()[i].variants[0].c_str());
-    j.begin_object().key("name").value(n.name).key("mean_ms").value(ms).end_object();
+    j.begin_object().key("name").value(n.name).key("mean_ms").value(node_ms[i]).end_object();
   }
   j.end_array().end_object();
   if (a.has("json")) {
-    std::ofstream f(a.get("json"));
-    f << j.str() << "\n";
-    if (!f) throw Error("cannot write " + a.get("json"));
+    write_text(a.get("json"), j.str() + "\n");
     std::printf("\nwrote %s\n", a.get("json").c_str());
   }
   return 0;
+}
+
+int cmd_run(const std::vector<std::string>& argv) {
+  std::set<std::string> options = kPlanOptions;
+  options.insert({"model", "repeat", "json", "scene", "viz"});
+  std::set<std::string> flags = kPlanFlags;
+  flags.erase("json");  // run --json takes a file
+  flags.insert("scene-mask");
+  Args a(argv, flags, options);
+  if (!a.has("model")) throw UsageError{"run needs --model FILE"};
+  const int repeat = a.get_int("repeat", 5);
+  if (repeat < 1) throw UsageError{"--repeat must be at least 1"};
+  const SessionOptions so = session_options(a);
+  // Peek at the graph kind without verifying checksums twice: the session load verifies.
+  OpenOptions peek;
+  peek.verify_checksums = false;
+  const std::string kind = ModelFile::open(a.get("model"), peek)->get_string("diffvla_pp.graph");
+  if (kind == "diffvla_pp") return run_scene(a, so, repeat);
+  if (a.has("scene") || a.has("viz") || a.has("scene-mask"))
+    throw UsageError{"--scene, --viz and --scene-mask need a DiffVLA++ model (this one is '" + kind + "')"};
+  return run_synthetic(a, so, repeat);
 }
 
 int cmd_cpu() {

@@ -1,0 +1,141 @@
+#include "runtime/planning_result.h"
+
+#include <cstring>
+
+#include "graph/json.h"
+#include "kernels/core/error.h"
+#include "runtime/session.h"
+
+namespace dvr {
+
+namespace {
+
+template <class T>
+const T* out_ptr(const Session& s, const std::string& name) {
+  return static_cast<const T*>(s.output(name).data);
+}
+
+}  // namespace
+
+PlanningResult read_planning_result(const Session& s) {
+  PlanningResult r;
+  const ModelFile& m = s.model();
+  r.metrics = m.get_string_array("diffvla_pp.e2e.scorer.metrics");
+  r.chosen_index = out_ptr<int32_t>(s, "choice.index")[0];
+  r.chosen_score = out_ptr<float>(s, "choice.score")[0];
+  const TensorRef traj = s.output("choice.trajectory");
+  const int64_t poses = traj.desc->shape[0];
+  for (int64_t p = 0; p < poses; ++p)
+    r.trajectory.push_back({traj.f32()[p * 3], traj.f32()[p * 3 + 1], traj.f32()[p * 3 + 2]});
+  const int32_t* counts = out_ptr<int32_t>(s, "filter.counts");
+  r.kept = counts[0];
+  r.dropped = counts[1];
+  r.all_dropped = out_ptr<int32_t>(s, "filter.all_dropped")[0] != 0;
+  const TensorRef topk = s.output("choice.topk");
+  const TensorRef scores = s.output("scores");
+  const TensorRef rank = s.output("rank_score");
+  const TensorRef pred = s.output("traj_pred");
+  const uint8_t* keep = out_ptr<uint8_t>(s, "filter.keep");
+  const int64_t M = scores.desc->shape[1];
+  const int64_t V = rank.desc->shape[0];
+  for (int64_t k = 0; k < topk.numel(); ++k) {
+    const int32_t i = static_cast<const int32_t*>(topk.data)[k];
+    if (i < 0 || i >= V) continue;  // fewer candidates than k
+    Candidate c;
+    c.index = i;
+    c.rank_score = rank.f32()[i];
+    c.sub_scores.assign(scores.f32() + i * M, scores.f32() + (i + 1) * M);
+    for (int64_t p = 0; p < poses; ++p) {
+      const float* v = pred.f32() + (i * poses + p) * 3;
+      c.trajectory.push_back({v[0], v[1], v[2]});
+    }
+    c.kept = keep[i] != 0;
+    r.topk.push_back(std::move(c));
+  }
+  r.arbiter_reason = "no VLA trajectory available: the E2E choice is returned";
+  return r;
+}
+
+std::vector<StageTime> stage_times(const Session& s, const std::vector<double>& node_ms) {
+  static const std::pair<const char*, const char*> kStages[] = {
+      {"e2e.backbone", "backbone"}, {"e2e.neck", "neck"},        {"e2e.encoder", "encoder"},
+      {"e2e.bev", "encoder"},       {"e2e.agents", "agents"},    {"e2e.seg", "segmentation"},
+      {"e2e.plan", "planning"},     {"e2e.scorer", "scorer"},    {"e2e.drivable", "drivable"},
+      {"e2e.filter", "filter"},     {"e2e.choice", "filter"},    {"input.", "preprocess"},
+      {"e2e.input", "preprocess"},  {"e2e.preprocess", "preprocess"}};
+  std::vector<StageTime> out;
+  const Plan& p = s.plan();
+  for (size_t i = 0; i < p.graph().nodes().size(); ++i) {
+    std::string name = p.graph().nodes()[i].name;
+    const size_t slash = name.find('/');  // per-camera nodes are named "<CAM>/<name>"
+    if (slash != std::string::npos) name = name.substr(slash + 1);
+    std::string stage = "other";
+    for (const auto& st : kStages) {
+      if (name.rfind(st.first, 0) == 0) {
+        stage = st.second;
+        break;
+      }
+    }
+    if (p.graph().nodes()[i].op == "resize_normalize") stage = "preprocess";
+    StageTime* t = nullptr;
+    for (StageTime& e : out)
+      if (e.stage == stage) t = &e;
+    if (!t) {
+      out.push_back({stage, 0, 0});
+      t = &out.back();
+    }
+    t->ms += i < node_ms.size() ? node_ms[i] : 0.0;
+    t->nodes += 1;
+  }
+  return out;
+}
+
+std::string planning_result_json(const Session& s, const PlanningResult& r,
+                                 const std::vector<StageTime>& stages, double cycle_ms) {
+  const Plan& p = s.plan();
+  JsonWriter j;
+  auto traj = [&](const std::vector<std::array<float, 3>>& t) {
+    j.begin_array();
+    for (const auto& q : t) j.begin_array().value(q[0]).value(q[1]).value(q[2]).end_array();
+    j.end_array();
+  };
+  j.begin_object();
+  j.key("model").value(s.model().path());
+  j.key("config").value(s.model().get_string("diffvla_pp.config"));
+  j.key("chosen").begin_object();
+  j.key("source").value(r.source).key("index").value(r.chosen_index).key("score").value(r.chosen_score);
+  j.key("trajectory");
+  traj(r.trajectory);
+  j.end_object();
+  j.key("arbiter").begin_object().key("reason").value(r.arbiter_reason);
+  j.key("e2e_score").value(r.chosen_score).key("vla_available").value(r.vla_available).end_object();
+  j.key("metrics").begin_array();
+  for (const std::string& m : r.metrics) j.value(m);
+  j.end_array();
+  j.key("topk").begin_array();
+  for (const Candidate& c : r.topk) {
+    j.begin_object().key("index").value(c.index).key("rank_score").value(c.rank_score);
+    j.key("kept").value(c.kept).key("sub_scores").begin_object();
+    for (size_t m = 0; m < c.sub_scores.size() && m < r.metrics.size(); ++m)
+      j.key(r.metrics[m]).value(c.sub_scores[m]);
+    j.end_object().key("trajectory");
+    traj(c.trajectory);
+    j.end_object();
+  }
+  j.end_array();
+  j.key("filter").begin_object().key("kept").value(r.kept).key("dropped").value(r.dropped);
+  j.key("all_dropped").value(r.all_dropped).end_object();
+  j.key("latency_ms").begin_object().key("cycle").value(cycle_ms);
+  for (const StageTime& t : stages) j.key(t.stage).value(t.ms);
+  j.end_object();
+  j.key("memory").begin_object().key("arena_bytes").value(p.arena_bytes());
+  j.key("arena_lower_bound_bytes").value(p.arena_lower_bound()).key("weight_bytes").value(p.weight_bytes());
+  j.key("constant_bytes").value(p.constant_bytes()).key("budget_bytes").value(p.options().budget_bytes);
+  j.end_object();
+  j.key("level").value(level_name(p.options().level)).key("profile").value(profile_name(p.options().profile));
+  j.key("threads").value(s.threads());
+  j.end_object();
+  return j.str() + "\n";
+}
+
+}  // namespace dvr
