@@ -48,15 +48,32 @@ if(NOT DVR_KERNELS_ONLY)
   target_link_libraries(test_e2e PRIVATE dvr_runtime)
   # Agreement with the PyTorch reference: the fixture exports the tiny model with the Python tools
   # (run on the build host, also in a cross build), the test runs it on the golden scene.
+  # The stored goldens were made with the real vocabulary (../shared/data/vocab). Where that folder
+  # is absent the exporter falls back to its generated vocabulary, so the reference is run again
+  # (a fixture) and the runtime is compared with those fresh outputs instead.
+  set(DVR_VOCAB_DIR "${PROJECT_SOURCE_DIR}/../shared/data/vocab" CACHE PATH "trajectory vocabularies")
+  set(_dvr_py_env "PYTHONPATH=${PROJECT_SOURCE_DIR}/weights/python;DVR_VOCAB_DIR=${DVR_VOCAB_DIR}")
   dvr_add_test(test_e2e_golden runtime/test_e2e_golden.cpp)
   target_link_libraries(test_e2e_golden PRIVATE dvr_runtime dvr_opencv)
   add_test(NAME e2e_tiny_export
            COMMAND /usr/bin/python3 -m dvr_model export-e2e --config tiny --seed 1
                    --out ${CMAKE_CURRENT_BINARY_DIR}/e2e_tiny_seed1.dvr)
-  set_tests_properties(e2e_tiny_export PROPERTIES FIXTURES_SETUP e2e_tiny_model
-                       ENVIRONMENT PYTHONPATH=${PROJECT_SOURCE_DIR}/weights/python)
+  set(_dvr_golden_tiny ${PROJECT_SOURCE_DIR}/tests/golden/e2e_tiny)
+  set(_dvr_golden_medium ${PROJECT_SOURCE_DIR}/tests/golden/e2e_medium)
+  set(_dvr_tiny_fixtures e2e_tiny_export)
+  if(NOT EXISTS "${DVR_VOCAB_DIR}/trajectory_anchors_32.npy")
+    message(STATUS "No trajectory vocabulary in ${DVR_VOCAB_DIR}: the E2E golden tests regenerate "
+                   "the reference outputs with the generated vocabulary")
+    set(_dvr_golden_tiny ${CMAKE_CURRENT_BINARY_DIR}/golden_regenerated/e2e_tiny)
+    add_test(NAME e2e_tiny_golden_regenerate
+             COMMAND /usr/bin/python3 -m dvr_model golden --config tiny --seed 1 --out ${_dvr_golden_tiny})
+    set_tests_properties(e2e_tiny_golden_regenerate PROPERTIES ENVIRONMENT "${_dvr_py_env}")
+    list(APPEND _dvr_tiny_fixtures e2e_tiny_golden_regenerate)
+  endif()
+  set_tests_properties(${_dvr_tiny_fixtures} PROPERTIES FIXTURES_SETUP e2e_tiny_model
+                       ENVIRONMENT "${_dvr_py_env}")
   set_tests_properties(test_e2e_golden PROPERTIES FIXTURES_REQUIRED e2e_tiny_model
-                       ENVIRONMENT "DVR_E2E_MODEL=${CMAKE_CURRENT_BINARY_DIR}/e2e_tiny_seed1.dvr;DVR_E2E_GOLDEN_DIR=${PROJECT_SOURCE_DIR}/tests/golden/e2e_tiny")
+                       ENVIRONMENT "DVR_E2E_MODEL=${CMAKE_CURRENT_BINARY_DIR}/e2e_tiny_seed1.dvr;DVR_E2E_GOLDEN_DIR=${_dvr_golden_tiny}")
   # The medium golden (full widths, V = 8192; ~90 GFLOP per cycle): natively only, its scene
   # rendered by the Python tools.
   if(NOT CMAKE_CROSSCOMPILING_EMULATOR)
@@ -66,11 +83,19 @@ if(NOT DVR_KERNELS_ONLY)
     add_test(NAME e2e_medium_scene
              COMMAND /usr/bin/python3 -m dvr_model scene --config medium
                      --out ${CMAKE_CURRENT_BINARY_DIR}/e2e_medium_scene)
-    set_tests_properties(e2e_medium_export e2e_medium_scene PROPERTIES FIXTURES_SETUP e2e_medium
-                         ENVIRONMENT PYTHONPATH=${PROJECT_SOURCE_DIR}/weights/python)
+    set(_dvr_medium_fixtures e2e_medium_export e2e_medium_scene)
+    if(NOT EXISTS "${DVR_VOCAB_DIR}/trajectory_anchors_8192.npy")
+      set(_dvr_golden_medium ${CMAKE_CURRENT_BINARY_DIR}/golden_regenerated/e2e_medium)
+      add_test(NAME e2e_medium_golden_regenerate
+               COMMAND /usr/bin/python3 -m dvr_model golden --config medium --seed 1
+                       --out ${_dvr_golden_medium} --scene ${CMAKE_CURRENT_BINARY_DIR}/e2e_medium_scene_ref)
+      list(APPEND _dvr_medium_fixtures e2e_medium_golden_regenerate)
+    endif()
+    set_tests_properties(${_dvr_medium_fixtures} PROPERTIES FIXTURES_SETUP e2e_medium
+                         ENVIRONMENT "${_dvr_py_env}")
     add_test(NAME test_e2e_golden_medium COMMAND test_e2e_golden --gtest_color=no)
     set_tests_properties(test_e2e_golden_medium PROPERTIES FIXTURES_REQUIRED e2e_medium
-                         ENVIRONMENT "DVR_E2E_MODEL=${CMAKE_CURRENT_BINARY_DIR}/e2e_medium_seed1.dvr;DVR_E2E_GOLDEN_DIR=${PROJECT_SOURCE_DIR}/tests/golden/e2e_medium;DVR_E2E_SCENE_DIR=${CMAKE_CURRENT_BINARY_DIR}/e2e_medium_scene")
+                         ENVIRONMENT "DVR_E2E_MODEL=${CMAKE_CURRENT_BINARY_DIR}/e2e_medium_seed1.dvr;DVR_E2E_GOLDEN_DIR=${_dvr_golden_medium};DVR_E2E_SCENE_DIR=${CMAKE_CURRENT_BINARY_DIR}/e2e_medium_scene")
   endif()
   dvr_add_test(test_model_file weights/test_model_file.cpp)
   target_link_libraries(test_model_file PRIVATE dvr_weights)
