@@ -74,6 +74,11 @@ if(NOT DVR_KERNELS_ONLY)
                        ENVIRONMENT "${_dvr_py_env}")
   set_tests_properties(test_e2e_golden PROPERTIES FIXTURES_REQUIRED e2e_tiny_model
                        ENVIRONMENT "DVR_E2E_MODEL=${CMAKE_CURRENT_BINARY_DIR}/e2e_tiny_seed1.dvr;DVR_E2E_GOLDEN_DIR=${_dvr_golden_tiny}")
+  # Stored output hashes of the tiny model on the golden scene, checked on both architectures.
+  dvr_add_test(test_e2e_hashes runtime/test_e2e_hashes.cpp)
+  target_link_libraries(test_e2e_hashes PRIVATE dvr_scene)
+  set_tests_properties(test_e2e_hashes PROPERTIES FIXTURES_REQUIRED e2e_tiny_model
+                       ENVIRONMENT "DVR_E2E_MODEL=${CMAKE_CURRENT_BINARY_DIR}/e2e_tiny_seed1.dvr;DVR_E2E_SCENE_DIR=${PROJECT_SOURCE_DIR}/tests/golden/e2e_tiny/scene;DVR_E2E_HASHES=${PROJECT_SOURCE_DIR}/tests/golden/e2e_tiny/runtime_hashes.txt")
   # The medium golden (full widths, V = 8192; ~90 GFLOP per cycle): natively only, its scene
   # rendered by the Python tools.
   if(NOT CMAKE_CROSSCOMPILING_EMULATOR)
