@@ -17,6 +17,8 @@
 #include "kernels/layout/layout.h"
 #include "kernels/planning/planning.h"
 #include "kernels/pool/pool.h"
+#include "kernels/rows/rows.h"
+#include "kernels/arbiter/arbiter.h"
 
 #if defined(__x86_64__)
 #define DVR_ON_X86(...) __VA_ARGS__
@@ -60,6 +62,10 @@
   X(scorer_combine, ScorerCombineFn) \
   X(projection_filter, ProjectionFilterFn) \
   X(choose_candidate, ChooseCandidateFn) \
+  X(gather_rows, GatherRowsFn) \
+  X(transpose_rows, TransposeRowsFn) \
+  X(navigation_command, NavigationCommandFn) \
+  X(arbiter, ArbiterFn) \
   X(patch_embed_f32, PatchEmbedF32Fn)
 
 // V(op, level, profile, function). profile `exact` variants are bit-identical to the op's scalar
@@ -170,6 +176,10 @@
   V(scorer_combine, scalar, exact, scorer_combine_scalar) \
   V(projection_filter, scalar, exact, projection_filter_scalar) \
   V(choose_candidate, scalar, exact, choose_candidate_scalar) \
+  V(gather_rows, scalar, exact, gather_rows_scalar) \
+  V(transpose_rows, scalar, exact, transpose_rows_scalar) \
+  V(navigation_command, scalar, exact, navigation_command_scalar) \
+  V(arbiter, scalar, exact, arbiter_scalar) \
   V(patch_embed_f32, scalar, exact, patch_embed_f32_scalar) \
   DVR_ON_X86(V(patch_embed_f32, avx2, exact, patch_embed_f32_avx2)) \
   DVR_ON_X86(V(patch_embed_f32, avx512, exact, patch_embed_f32_avx512)) \

@@ -1,0 +1,1 @@
+list(APPEND DVR_KERNEL_SOURCES arbiter/arbiter_scalar.cpp)

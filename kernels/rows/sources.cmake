@@ -1,0 +1,1 @@
+list(APPEND DVR_KERNEL_SOURCES rows/rows_scalar.cpp)
