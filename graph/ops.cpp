@@ -17,6 +17,7 @@ const std::vector<OpDef>& all_ops() {
     register_norm_ops(v);
     register_attention_ops(v);
     register_planning_ops(v);
+    register_llm_ops(v);
     return v;
   }();
   return ops;

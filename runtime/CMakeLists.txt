@@ -1,5 +1,6 @@
 # The session (no OpenCV: what an ECU links) ...
-add_library(dvr_runtime STATIC session.cpp model_gen.cpp planning_result.cpp json_value.cpp)
+add_library(dvr_runtime STATIC session.cpp model_gen.cpp planning_result.cpp json_value.cpp
+  planner.cpp vla_outcome.cpp)
 dvr_project_target(dvr_runtime)
 target_link_libraries(dvr_runtime PUBLIC dvr_graph OpenMP::OpenMP_CXX Threads::Threads)
 

@@ -53,6 +53,8 @@ PlanningResult read_planning_result(const Session& s) {
     r.topk.push_back(std::move(c));
   }
   r.arbiter_reason = "no VLA trajectory available: the E2E choice is returned";
+  r.e2e_score = r.chosen_score;
+  read_vla_outcome(s, &r);
   return r;
 }
 
@@ -62,7 +64,11 @@ std::vector<StageTime> stage_times(const Session& s, const std::vector<double>& 
       {"e2e.bev", "encoder"},       {"e2e.agents", "agents"},    {"e2e.seg", "segmentation"},
       {"e2e.plan", "planning"},     {"e2e.scorer", "scorer"},    {"e2e.drivable", "drivable"},
       {"e2e.filter", "filter"},     {"e2e.choice", "filter"},    {"input.", "preprocess"},
-      {"e2e.input", "preprocess"},  {"e2e.preprocess", "preprocess"}};
+      {"e2e.input", "preprocess"},  {"e2e.preprocess", "preprocess"},
+      {"vla.vision", "vla_vision"}, {"vla.adapter", "vla_adapter"}, {"vla.projector", "vla_adapter"},
+      {"vla.sequence", "vla_llm"},  {"vla.llm", "vla_llm"},      {"vla.command", "vla_llm"},
+      {"vla.waypoint", "vla_waypoint"}, {"vla.plan", "vla_scoring"}, {"vla.scorer", "vla_scoring"},
+      {"vla.arbiter", "arbiter"}};
   std::vector<StageTime> out;
   const Plan& p = s.plan();
   for (size_t i = 0; i < p.graph().nodes().size(); ++i) {
@@ -107,8 +113,7 @@ std::string planning_result_json(const Session& s, const PlanningResult& r,
   j.key("trajectory");
   traj(r.trajectory);
   j.end_object();
-  j.key("arbiter").begin_object().key("reason").value(r.arbiter_reason);
-  j.key("e2e_score").value(r.chosen_score).key("vla_available").value(r.vla_available).end_object();
+  write_arbiter_json(j, r);
   j.key("metrics").begin_array();
   for (const std::string& m : r.metrics) j.value(m);
   j.end_array();

@@ -8,6 +8,7 @@
 
 namespace dvr {
 
+class JsonWriter;
 class Session;
 
 struct Candidate {
@@ -24,6 +25,24 @@ struct StageTime {
   int nodes = 0;
 };
 
+// The VLA branch's part of a cycle (weights/VLA.md "Scoring and arbiter", runtime/planner.h).
+struct VlaOutcome {
+  bool scored = false;     // the plan scored a VLA trajectory and arbitrated
+  std::string rate = "off";  // every_cycle, asynchronous or off
+  std::string command;     // the navigation command of the prompt (plans that run the VLA)
+  bool available = false;  // a VLA trajectory was offered to the arbiter
+  std::vector<std::array<float, 3>> trajectory;  // as scored (in the current ego frame)
+  std::vector<float> sub_scores;                 // in the order of diffvla_pp.e2e.scorer.metrics
+  float rank_score = 0;                          // s^VLA
+  std::string reason;                            // the arbiter's ArbiterReason
+  // Which result: the pass, the cycle whose inputs it used, its age, the pass's wall time, the
+  // ego motion applied (dx m, dy m, dyaw rad in the frame of those inputs), past the limit or not.
+  int64_t pass = -1, input_cycle = -1;
+  double age_ms = 0, pass_ms = 0;
+  double motion[3] = {0, 0, 0};
+  bool stale = false;
+};
+
 struct PlanningResult {
   std::string source = "e2e";  // which branch the chosen trajectory came from
   std::string arbiter_reason;
@@ -35,10 +54,18 @@ struct PlanningResult {
   int kept = 0, dropped = 0;
   bool all_dropped = false;
   bool vla_available = false;
+  float e2e_score = 0;  // s^E2E: the best surviving E2E entry's ranking score
+  VlaOutcome vla;
 };
 
 // Reads the choice and the top-k candidates from a session that ran an E2E plan.
 PlanningResult read_planning_result(const Session& session);
+
+// The VLA part (runtime/vla_outcome.cpp): fills r->vla from a plan with the VLA branch and, when
+// the plan arbitrates, the chosen trajectory, its source, score and the arbiter's reason.
+void read_vla_outcome(const Session& session, PlanningResult* r);
+// Writes the "arbiter" and "vla" members of the result JSON.
+void write_arbiter_json(JsonWriter& j, const PlanningResult& r);
 
 // Per-node times (plan order, e.g. Session::node_ms or means over runs) grouped by stage
 // (preprocess, backbone, neck, encoder, agents, segmentation, planning, scorer, drivable, filter).

@@ -29,6 +29,13 @@ std::unique_ptr<Session> Session::load(const std::string& path, bool verify_chec
   return s;
 }
 
+std::unique_ptr<Session> Session::attach(std::shared_ptr<ModelFile> model) {
+  if (!model) throw Error("session: attach() needs a mapped model file");
+  std::unique_ptr<Session> s(new Session());
+  s->model_ = std::move(model);
+  return s;
+}
+
 Session::~Session() = default;
 
 const Plan& Session::plan() const {
@@ -53,6 +60,7 @@ void Session::compile(const SessionOptions& options) {
   bo.level = level;
   bo.drivable_mask_size = options.drivable_mask_size;
   bo.expose_intermediates = options.expose_intermediates;
+  bo.branches = options.branches;
   auto plan = std::make_unique<Plan>(Plan::compile(build_graph(*model_, bo), po));
 
   const uint64_t arena_bytes = (plan->arena_bytes() + 63) / 64 * 64;
@@ -136,9 +144,7 @@ void Session::run() {
   double* times = node_ms_.data();
   const bool profiling = profiling_;
   const auto t0 = clock::now();
-#pragma omp parallel num_threads(threads_)
-  {
-    const ThreadSlice ts{omp_get_thread_num(), omp_get_num_threads()};
+  auto steps_of_thread = [&](ThreadSlice ts) {
     auto prev = t0;
     for (size_t i = 0; i < n; ++i) {
       steps[i]->run(ts);
@@ -149,6 +155,13 @@ void Session::run() {
         prev = now;
       }
     }
+  };
+  if (threads_ == 1) {
+    // No parallel region: libgomp allocates (and frees) a one-thread team on every such region.
+    steps_of_thread({0, 1});
+  } else {
+#pragma omp parallel num_threads(threads_)
+    steps_of_thread({omp_get_thread_num(), omp_get_num_threads()});
   }
   last_run_ms_ = std::chrono::duration<double, std::milli>(clock::now() - t0).count();
 }

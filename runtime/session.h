@@ -8,6 +8,7 @@
 #include <utility>
 #include <vector>
 
+#include "graph/builders/builder.h"
 #include "graph/calibration.h"
 #include "graph/plan.h"
 #include "kernels/core/level.h"
@@ -30,6 +31,8 @@ struct SessionOptions {
   std::optional<std::pair<int64_t, int64_t>> drivable_mask_size;
   // E2E: also expose intermediate tensors as outputs (graph/builders/builder.h).
   bool expose_intermediates = false;
+  // DiffVLA++: which branches the plan holds (graph/builders/builder.h).
+  Branches branches = Branches::all;
 };
 
 // A typed view of an arena tensor (an input to fill or an output to read).
@@ -45,6 +48,8 @@ class Session {
  public:
   // Maps and validates the file (checksums included unless verify_checksums is false).
   static std::unique_ptr<Session> load(const std::string& path, bool verify_checksums = true);
+  // A session over a file another session has mapped (its plans share the weights).
+  static std::unique_ptr<Session> attach(std::shared_ptr<ModelFile> model);
   ~Session();
   Session(const Session&) = delete;
   Session& operator=(const Session&) = delete;
@@ -55,6 +60,7 @@ class Session {
   void compile(const SessionOptions& options);
 
   const ModelFile& model() const { return *model_; }
+  const std::shared_ptr<ModelFile>& shared_model() const { return model_; }
   const Plan& plan() const;
   int threads() const { return threads_; }
 
@@ -74,7 +80,7 @@ class Session {
   Session() = default;
   TensorRef ref(int tensor) const;
 
-  std::unique_ptr<ModelFile> model_;
+  std::shared_ptr<ModelFile> model_;
   std::unique_ptr<Plan> plan_;
   struct ArenaFree {
     void operator()(void* p) const;

@@ -20,7 +20,7 @@ int add_checked_weight(Graph& g, const ModelFile& model, const std::string& name
 Graph build_graph(const ModelFile& model, const BuildOptions& options) {
   const std::string& kind = model.get_string("diffvla_pp.graph");
   if (kind == "mlp") return build_mlp(model);
-  if (kind == "diffvla_pp") return build_e2e(model, options);
+  if (kind == "diffvla_pp") return build_diffvla_pp(model, options);
   throw Error(model.path() + ": unknown graph kind '" + kind + "' in diffvla_pp.graph");
 }
 

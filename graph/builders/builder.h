@@ -12,7 +12,20 @@
 
 namespace dvr {
 
+// Which branches of a DiffVLA++ file a graph holds (weights/VLA.md, ARCHITECTURE §9).
+enum class Branches : uint8_t {
+  // Every branch of the file; with both, the VLA trajectory, its scoring through the planning head
+  // and the arbiter in the same graph as the E2E branch (the every-cycle mode).
+  all,
+  e2e,  // the E2E branch alone
+  // E2E + the scoring of a VLA trajectory bound at run time (inputs "vla.trajectory" f32 [8, 3],
+  // "vla.available" i32 [1]) + the arbiter: the cycle plan of the asynchronous mode.
+  e2e_scoring,
+  vla,  // the VLA trajectory alone: the VLA plan of the asynchronous mode
+};
+
 struct BuildOptions {
+  Branches branches = Branches::all;
   // Replaces the camera rig stored in the file (cameras the graph uses must all be present).
   std::optional<Calibration> calibration;
   // ISA level of the kernels that compute compile-time constants. Their exact variants give the
@@ -30,6 +43,18 @@ struct BuildOptions {
 
 // Dispatches on `diffvla_pp.graph` ("mlp", "diffvla_pp").
 Graph build_graph(const ModelFile& model, const BuildOptions& options = {});
+
+// A DiffVLA++ file: the branches of `diffvla_pp.branches` that options.branches selects
+// (builders/vla.cpp). VLA inputs: image.<CAM> for the VLA views (shared with the E2E branch) and
+// ego_status. VLA outputs: vla.trajectory [8, 3], vla.action_hidden [8, D], vla.command i32 [1];
+// with the scoring: vla.plan_features [1, d], vla.scores [1, metrics], vla.rank_score [1] and the
+// arbiter's arbiter.decision i32 [2] (source 0 E2E / 1 VLA, ArbiterReason), arbiter.trajectory
+// [8, 3], arbiter.score [1]. With expose_intermediates also vla.input.<CAM> [1, S, S, 3],
+// vla.clip_output [V, 1 + T, d] (class token first), vla.adapter_out [V, t, d],
+// vla.visual_tokens [V, t, D], vla.llm_input [L, D], vla.waypoint_raw [8, 3].
+Graph build_diffvla_pp(const ModelFile& model, const BuildOptions& options);
+// True when the file holds `branch` ("e2e" or "vla"; a file without diffvla_pp.branches holds e2e).
+bool model_has_branch(const ModelFile& model, const std::string& branch);
 
 // The E2E branch of DiffVLA++ (weights/E2E.md). Inputs: image.<CAM> (u8 [h, w, 3] at the camera's
 // native size) for every E2E camera and the drivable-area camera, ego_status (f32 [32]) and, when

@@ -12,5 +12,6 @@ void register_tensor_ops(std::vector<OpDef>& ops);  // add, add_rows, channel_ga
 void register_norm_ops(std::vector<OpDef>& ops);    // layer_norm, softmax
 void register_attention_ops(std::vector<OpDef>& ops);  // mha, msda, msda_cameras, bev_sample, ...
 void register_planning_ops(std::vector<OpDef>& ops);   // waypoint_pool, ..., choose_candidate
+void register_llm_ops(std::vector<OpDef>& ops);  // quantize_q8, qlinear_*, rope, flash_attention, ...
 
 }  // namespace dvr
