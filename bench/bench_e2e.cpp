@@ -5,7 +5,9 @@
 // full-size camera shape, 1920 x 1080 -> 704 x 256) and the VoVNet eSE gate and average pool.
 #include <unistd.h>
 
+#include <algorithm>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <map>
 #include <memory>
@@ -18,6 +20,7 @@
 #include "kernels/pool/pool.h"
 #include "kernels/registry.h"
 #include "runtime/model_gen.h"
+#include "runtime/scene.h"
 #include "runtime/session.h"
 
 namespace dvr::bench {
@@ -99,6 +102,45 @@ void BM_e2e_cycle(benchmark::State& state, const std::string& config) {
   state.SetLabel(std::string(level_name(s->plan().options().level)));
 }
 
+// An exported model on a scene folder (bench/e2e_full.sh exports the full-size model and renders
+// its sample scene): one cycle per iteration, per-stage milliseconds, the arena against its lower
+// bound. Registered when DVR_BENCH_E2E_MODEL and DVR_BENCH_E2E_SCENE are set.
+void BM_e2e_model(benchmark::State& state, Profile profile) {
+  const int threads = static_cast<int>(state.range(0));
+  const std::string model = std::getenv("DVR_BENCH_E2E_MODEL");
+  auto s = Session::load(model);
+  std::vector<std::string> cameras = s->model().get_string_array("diffvla_pp.e2e.cameras");
+  const std::string drivable = s->model().get_string("diffvla_pp.e2e.drivable.camera");
+  if (std::find(cameras.begin(), cameras.end(), drivable) == cameras.end()) cameras.push_back(drivable);
+  const Scene scene = load_scene(std::getenv("DVR_BENCH_E2E_SCENE"), cameras);
+  SessionOptions o;
+  o.threads = threads;
+  o.profile = profile;
+  o.profiling = true;
+  o.calibration = scene.calibration;
+  s->compile(o);
+  bind_scene(*s, scene);
+  s->run();
+  std::map<std::string, double> stage_ms;
+  double total_ms = 0;
+  for (auto _ : state) {
+    s->run();
+    for (size_t i = 0; i < s->node_ms().size(); ++i)
+      stage_ms[stage_of(s->plan().graph().nodes()[i].name)] += s->node_ms()[i];
+    total_ms += s->last_run_ms();
+  }
+  const double n = static_cast<double>(state.iterations());
+  const Plan& p = s->plan();
+  state.counters["GFLOP/s"] =
+      benchmark::Counter(p.total_flops() * n * 1e-9, benchmark::Counter::kIsRate);
+  state.counters["cycle_ms"] = total_ms / n;
+  for (const auto& [stage, ms] : stage_ms) state.counters[stage + "_ms"] = ms / n;
+  state.counters["arena_MiB"] = static_cast<double>(p.arena_bytes()) / (1 << 20);
+  state.counters["lower_bound_MiB"] = static_cast<double>(p.arena_lower_bound()) / (1 << 20);
+  state.counters["weights_MiB"] = static_cast<double>(p.weight_bytes()) / (1 << 20);
+  state.SetLabel(std::string(level_name(p.options().level)) + " " + profile_name(profile));
+}
+
 void BM_resize_normalize(benchmark::State& state, const KernelVariant* v) {
   ResizeNormalizeArgs a;
   a.in_h = 1080;
@@ -162,6 +204,16 @@ const bool registered = [] {
         ->Arg(2)
         ->Unit(benchmark::kMillisecond)
         ->UseRealTime();
+  if (std::getenv("DVR_BENCH_E2E_MODEL") && std::getenv("DVR_BENCH_E2E_SCENE")) {
+    for (Profile profile : {Profile::exact, Profile::fast})
+      benchmark::RegisterBenchmark((std::string("BM_e2e_model/") + profile_name(profile)).c_str(),
+                                   BM_e2e_model, profile)
+          ->Arg(1)
+          ->Arg(2)
+          ->Unit(benchmark::kMillisecond)
+          ->UseRealTime()
+          ->MinTime(2.0);
+  }
   static const std::vector<KernelVariant> variants = host_exact_variants("resize_normalize");
   for (const KernelVariant& v : variants)
     benchmark::RegisterBenchmark((std::string("BM_resize_normalize/") + v.name).c_str(),
