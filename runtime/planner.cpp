@@ -153,6 +153,7 @@ std::unique_ptr<Planner> Planner::create(const std::string& path, const PlannerO
   p->vla_trajectory_in_ = p->cycle_->input("vla.trajectory").f32();
   p->vla_available_in_ = static_cast<int32_t*>(p->cycle_->input("vla.available").data);
   p->vla_trajectory_out_ = p->vla_->output("vla.trajectory").f32();
+  p->vla_command_out_ = static_cast<const int32_t*>(p->vla_->output("vla.command").data);
   std::fill(p->vla_trajectory_in_, p->vla_trajectory_in_ + 24, 0.0f);
   *p->vla_available_in_ = 0;
   Planner* self = p.get();
@@ -201,6 +202,7 @@ void Planner::worker_loop() {
     r.pass = pass;
     r.input_cycle = job_cycle;
     r.pass_ms = ms;
+    r.command = *vla_command_out_;
     {
       std::lock_guard<std::mutex> lk(mu_);
       published_ = slot;
@@ -265,6 +267,7 @@ void Planner::run_cycle(const CycleInfo& info) {
       usage_.stale = !(usage_.age_ms <= options_.staleness_ms);
       usage_.available = !usage_.stale;
     }
+    used_command_ = usage_.available ? latest.command : -1;
     if (usage_.available)
       reexpress_trajectory(latest.trajectory.data(), 8, latest.pose, info.pose,
                            bound_trajectory_.data());
@@ -285,6 +288,10 @@ PlanningResult Planner::read_result() const {
   else
     read_vla_outcome(*cycle_, &r);
   r.vla.rate = vla_rate_name(rate_);
+  if (rate_ == VlaRate::asynchronous) {
+    static const char* const kCommands[4] = {"left", "straight", "right", "unknown"};
+    r.vla.command = used_command_ >= 0 && used_command_ < 4 ? kCommands[used_command_] : "";
+  }
   if (rate_ == VlaRate::asynchronous && r.vla.scored) {
     r.vla.trajectory.clear();
     for (int p = 0; p < 8; ++p)

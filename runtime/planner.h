@@ -120,6 +120,7 @@ class Planner {
     EgoPose pose;
     int64_t pass = -1, input_cycle = -1;
     double pass_ms = 0;
+    int32_t command = -1;  // vla.command of the pass
   };
 
   PlannerOptions options_;
@@ -149,7 +150,9 @@ class Planner {
   std::vector<InputCopy> copies_;
   float* vla_trajectory_in_ = nullptr;  // the cycle plan's inputs
   int32_t* vla_available_in_ = nullptr;
-  const float* vla_trajectory_out_ = nullptr;  // the VLA plan's output
+  const float* vla_trajectory_out_ = nullptr;  // the VLA plan's outputs
+  const int32_t* vla_command_out_ = nullptr;
+  int32_t used_command_ = -1;  // vla.command of the result the last cycle used
   std::array<float, 24> bound_trajectory_{};  // what the last cycle bound
 };
 

@@ -174,6 +174,8 @@ void bind_scene(Session& session, const Scene& scene) {
       if (m.pixels.size() != in.nbytes())
         throw Error(m.path + ": mask size differs from the plan's drivable_mask input");
       std::copy(m.pixels.begin(), m.pixels.end(), static_cast<uint8_t*>(in.data));
+    } else if (name == "vla.trajectory" || name == "vla.available") {
+      continue;  // the asynchronous planner binds these (runtime/planner.h)
     } else {
       throw Error("the plan has an input '" + name + "' that a scene does not provide");
     }

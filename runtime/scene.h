@@ -39,7 +39,8 @@ std::array<float, 32> parse_ego_status(const std::string& json_text, const std::
 Calibration parse_calibration(const std::string& json_text, const std::string& source);
 
 // Copies the scene into the session's inputs: image.<CAM>, ego_status and, when the plan takes
-// one, drivable_mask. Throws when the scene lacks something the plan needs.
+// one, drivable_mask (the asynchronous cycle plan's vla.trajectory and vla.available are the
+// planner's and left alone). Throws when the scene lacks something the plan needs.
 void bind_scene(Session& session, const Scene& scene);
 
 }  // namespace dvr

@@ -76,6 +76,11 @@ void draw_bev(cv::Mat& img, const Session& s, const PlanningResult& r) {
     for (const auto& q : c.trajectory) pts.push_back(view.map(q[0], q[1]));
     cv::polylines(img, pts, false, ramp(hi > lo ? (c.rank_score - lo) / (hi - lo) : 1.0f), 2, cv::LINE_AA);
   }
+  if (r.vla.available && !r.vla.trajectory.empty()) {  // the VLA trajectory the arbiter saw
+    std::vector<cv::Point> vp = {view.map(0, 0)};
+    for (const auto& q : r.vla.trajectory) vp.push_back(view.map(q[0], q[1]));
+    cv::polylines(img, vp, false, cv::Scalar(255, 0, 255), 2, cv::LINE_AA);
+  }
   std::vector<cv::Point> chosen = {view.map(0, 0)};
   for (const auto& q : r.trajectory) chosen.push_back(view.map(q[0], q[1]));
   cv::polylines(img, chosen, false, cv::Scalar(255, 255, 255), 3, cv::LINE_AA);
@@ -83,8 +88,9 @@ void draw_bev(cv::Mat& img, const Session& s, const PlanningResult& r) {
   // Ego footprint (about 4.9 m x 1.9 m, rear axle about 1 m ahead of the rear bumper).
   cv::rectangle(img, view.map(3.9f, 0.95f), view.map(-1.0f, -0.95f), cv::Scalar(255, 200, 0), 2);
   char text[160];
-  std::snprintf(text, sizeof text, "BEV %g m | %lld candidates, %d kept | chosen #%d (%s) score %.4f",
-                2 * view.extent_m, static_cast<long long>(V), r.kept, r.chosen_index, r.source.c_str(), r.chosen_score);
+  std::snprintf(text, sizeof text, "BEV %g m | %lld cand., %d kept | chosen #%d (%s) %.4f%s",
+                2 * view.extent_m, static_cast<long long>(V), r.kept, r.chosen_index, r.source.c_str(), r.chosen_score,
+                r.vla.available ? " | VLA: magenta" : "");
   cv::putText(img, text, {8, 18}, cv::FONT_HERSHEY_SIMPLEX, 0.42, cv::Scalar(230, 230, 230), 1, cv::LINE_AA);
 }
 
@@ -146,9 +152,11 @@ void draw_camera(cv::Mat& panel, const Session& s, const Scene& scene, const Pla
     for (const cv::Point& p : pts) cv::circle(shown, p, thick + 1, c, cv::FILLED, cv::LINE_AA);
   };
   for (const Candidate& c : r.topk) draw_traj(c.trajectory, cv::Scalar(0, 200, 255), 1);
+  const bool vla = r.vla.available && !r.vla.trajectory.empty();
+  if (vla) draw_traj(r.vla.trajectory, cv::Scalar(255, 0, 255), 2);
   draw_traj(r.trajectory, cv::Scalar(255, 255, 255), 2);
   shown.copyTo(panel(cv::Rect(0, 0, shown.cols, shown.rows)));
-  cv::putText(panel, cam + ": drivable mask (green), top-k (orange), chosen (white)", {8, ph + 18},
+  cv::putText(panel, cam + ": drivable (green), top-k (orange), " + (vla ? "VLA (magenta), " : "") + "chosen (white)", {8, ph + 18},
               cv::FONT_HERSHEY_SIMPLEX, 0.42, cv::Scalar(230, 230, 230), 1, cv::LINE_AA);
 }
 

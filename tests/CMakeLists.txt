@@ -102,22 +102,36 @@ if(NOT DVR_KERNELS_ONLY)
     set_tests_properties(test_e2e_golden_medium PROPERTIES FIXTURES_REQUIRED e2e_medium
                          ENVIRONMENT "DVR_E2E_MODEL=${CMAKE_CURRENT_BINARY_DIR}/e2e_medium_seed1.dvr;DVR_E2E_GOLDEN_DIR=${_dvr_golden_medium};DVR_E2E_SCENE_DIR=${CMAKE_CURRENT_BINARY_DIR}/e2e_medium_scene")
   endif()
-  # The VLA branch (weights/VLA.md): exactness, allocation and two-rate tests and the agreement
-  # with its reference (tests/golden/vla_tiny, vla_medium) on the combined model the fixture
-  # exports. Natively only: the model comes from the Python tools. The goldens were made with the
-  # real vocabulary (the E2E score the arbiter compares with depends on it).
-  if(NOT CMAKE_CROSSCOMPILING_EMULATOR AND EXISTS "${DVR_VOCAB_DIR}/trajectory_anchors_32.npy")
-    add_test(NAME vla_tiny_export
-             COMMAND /usr/bin/python3 -m dvr_model export --config tiny --branches e2e,vla --seed 1
-                     --llm-weights q4_0 --quiet --out ${CMAKE_CURRENT_BINARY_DIR}/vla_tiny_seed1.dvr)
-    set_tests_properties(vla_tiny_export PROPERTIES FIXTURES_SETUP vla_tiny_model
-                         ENVIRONMENT "${_dvr_py_env}")
+  # The VLA branch (weights/VLA.md) on the tiny combined model (both branches) the fixture exports
+  # on the build host: its stored output hashes on both architectures; natively, the exactness,
+  # allocation and two-rate tests and `diffvla run`; with the real vocabulary (the goldens' E2E
+  # score, which the arbiter compares with, depends on it), the agreement with the reference
+  # (tests/golden/vla_tiny, vla_medium).
+  add_test(NAME vla_tiny_export
+           COMMAND /usr/bin/python3 -m dvr_model export --config tiny --branches e2e,vla --seed 1
+                   --llm-weights q4_0 --quiet --out ${CMAKE_CURRENT_BINARY_DIR}/vla_tiny_seed1.dvr)
+  set_tests_properties(vla_tiny_export PROPERTIES FIXTURES_SETUP vla_tiny_model
+                       ENVIRONMENT "${_dvr_py_env}")
+  add_test(NAME test_vla_hashes COMMAND test_e2e_hashes --gtest_color=no)
+  set_tests_properties(test_vla_hashes PROPERTIES FIXTURES_REQUIRED vla_tiny_model
+                       ENVIRONMENT "DVR_E2E_MODEL=${CMAKE_CURRENT_BINARY_DIR}/vla_tiny_seed1.dvr;DVR_E2E_SCENE_DIR=${PROJECT_SOURCE_DIR}/tests/golden/e2e_tiny/scene;DVR_E2E_HASHES=${PROJECT_SOURCE_DIR}/tests/golden/vla_tiny/runtime_hashes.txt")
+  if(NOT CMAKE_CROSSCOMPILING_EMULATOR)
     set(_dvr_vla_tiny_env "DVR_VLA_MODEL=${CMAKE_CURRENT_BINARY_DIR}/vla_tiny_seed1.dvr;DVR_VLA_GOLDEN_DIR=${PROJECT_SOURCE_DIR}/tests/golden/vla_tiny;DVR_VLA_SCENE_DIR=${PROJECT_SOURCE_DIR}/tests/golden/e2e_tiny/scene")
     dvr_add_test(test_vla runtime/test_vla.cpp)
     target_link_libraries(test_vla PRIVATE dvr_runtime)
+    set_tests_properties(test_vla PROPERTIES FIXTURES_REQUIRED vla_tiny_model
+                         ENVIRONMENT "${_dvr_vla_tiny_env}")
+    add_test(NAME test_cli_run
+             COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/cli/test_cli_run.py
+                     $<TARGET_FILE:diffvla> ${CMAKE_CURRENT_BINARY_DIR}/vla_tiny_seed1.dvr
+                     ${PROJECT_SOURCE_DIR}/tests/golden/e2e_tiny/scene
+                     ${CMAKE_CURRENT_BINARY_DIR}/cli_run)
+    set_tests_properties(test_cli_run PROPERTIES FIXTURES_REQUIRED vla_tiny_model)
+  endif()
+  if(NOT CMAKE_CROSSCOMPILING_EMULATOR AND EXISTS "${DVR_VOCAB_DIR}/trajectory_anchors_32.npy")
     dvr_add_test(test_vla_golden runtime/test_vla_golden.cpp)
     target_link_libraries(test_vla_golden PRIVATE dvr_runtime dvr_opencv)
-    set_tests_properties(test_vla test_vla_golden PROPERTIES FIXTURES_REQUIRED vla_tiny_model
+    set_tests_properties(test_vla_golden PROPERTIES FIXTURES_REQUIRED vla_tiny_model
                          ENVIRONMENT "${_dvr_vla_tiny_env}")
     # Medium: full widths, 2 views, 2 LLM layers over 301 tokens (a 1.0 GB file, ~1 min).
     if(EXISTS "${DVR_VOCAB_DIR}/trajectory_anchors_8192.npy")

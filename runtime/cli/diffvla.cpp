@@ -2,10 +2,13 @@
 #include <omp.h>
 
 #include <algorithm>
+#include <chrono>
 #include <cinttypes>
 #include <cstdio>
+#include <cstdlib>
 #include <fstream>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "graph/json.h"
@@ -13,6 +16,7 @@
 #include "kernels/core/error.h"
 #include "runtime/cli/args.h"
 #include "runtime/model_gen.h"
+#include "runtime/planner.h"
 #include "runtime/planning_result.h"
 #include "runtime/scene.h"
 #include "runtime/session.h"
@@ -204,60 +208,193 @@ void write_text(const std::string& path, const std::string& text) {
   if (!f) throw Error("cannot write " + path);
 }
 
+PlannerOptions planner_options(const Args& a, const SessionOptions& so) {
+  PlannerOptions po;
+  po.session = so;
+  if (a.has("vla")) {
+    const std::string v = a.get("vla");
+    if (v == "every")
+      po.vla = VlaRate::every_cycle;
+    else if (v == "async")
+      po.vla = VlaRate::asynchronous;
+    else if (v == "off")
+      po.vla = VlaRate::off;
+    else
+      throw UsageError{"--vla must be every, async or off, got '" + v + "'"};
+  }
+  po.vla_every = a.get_int("vla-every", po.vla_every);
+  if (po.vla_every < 1) throw UsageError{"--vla-every must be at least 1"};
+  po.vla_threads = a.get_int("vla-threads", 0);
+  if (a.has("vla-threads") && po.vla_threads < 1) throw UsageError{"--vla-threads must be at least 1"};
+  if (a.has("staleness")) {
+    char* end = nullptr;
+    po.staleness_ms = std::strtod(a.get("staleness").c_str(), &end);
+    if (end == a.get("staleness").c_str() || *end || !(po.staleness_ms >= 0))
+      throw UsageError{"--staleness expects milliseconds >= 0, got '" + a.get("staleness") + "'"};
+  }
+  const bool async_only = a.has("vla-every") || a.has("vla-threads") || a.has("staleness") || a.has("cycle-ms");
+  if (async_only && po.vla != VlaRate::asynchronous)
+    throw UsageError{"--vla-every, --vla-threads, --staleness and --cycle-ms need --vla async"};
+  return po;
+}
+
+void print_vla_line(const PlanningResult& r) {
+  const VlaOutcome& v = r.vla;
+  std::printf("vla       rate %s, command %s", v.rate.c_str(), v.command.empty() ? "-" : v.command.c_str());
+  if (v.scored && r.vla_available) {
+    std::printf(", score %.6f (E2E %.6f)", v.rank_score, r.e2e_score);
+    if (!v.sub_scores.empty()) {
+      std::printf(", sub-scores");
+      for (size_t m = 0; m < v.sub_scores.size() && m < r.metrics.size(); ++m)
+        std::printf(" %s %.4f", r.metrics[m].c_str(), v.sub_scores[m]);
+    }
+  } else if (v.scored) {
+    std::printf(", no trajectory offered%s", v.stale ? " (latest result past the staleness limit)" : "");
+  }
+  std::printf("\n");
+  if (v.rate == "asynchronous" && v.pass >= 0)
+    std::printf("          result of pass %" PRId64 " on the inputs of cycle %" PRId64
+                ": age %.1f ms, pass %.1f ms, ego motion applied dx %.3f m dy %.3f m dyaw %.4f rad%s\n",
+                v.pass, v.input_cycle, v.age_ms, v.pass_ms, v.motion[0], v.motion[1], v.motion[2],
+                v.stale ? ", stale" : "");
+  if (v.available && !v.trajectory.empty()) {
+    std::printf("          VLA trajectory:");
+    for (const auto& q : v.trajectory) std::printf(" (%.2f, %.2f)", q[0], q[1]);
+    std::printf("\n");
+  }
+}
+
 int run_scene(const Args& a, SessionOptions so, int repeat) {
   if (!a.has("scene")) throw UsageError{"this model plans from camera images: run needs --scene DIR"};
-  auto s = Session::load(a.get("model"), !a.has("no-verify"));
-  const ModelFile& m = s->model();
-  std::vector<std::string> cameras = m.get_string_array("diffvla_pp.e2e.cameras");
-  const std::string drivable_cam = m.get_string("diffvla_pp.e2e.drivable.camera");
-  if (std::find(cameras.begin(), cameras.end(), drivable_cam) == cameras.end()) cameras.push_back(drivable_cam);
+  const std::string model = a.get("model");
+  OpenOptions peek;
+  peek.verify_checksums = false;  // the planner's load verifies
+  std::vector<std::string> cameras, vla_cameras;
+  std::string drivable_cam;
+  {
+    auto m = ModelFile::open(model, peek);
+    if (model_has_branch(*m, "e2e")) {
+      cameras = m->get_string_array("diffvla_pp.e2e.cameras");
+      drivable_cam = m->get_string("diffvla_pp.e2e.drivable.camera");
+      if (std::find(cameras.begin(), cameras.end(), drivable_cam) == cameras.end()) cameras.push_back(drivable_cam);
+    }
+    if (model_has_branch(*m, "vla")) {
+      vla_cameras = m->get_string_array("diffvla_pp.vla.cameras");
+      for (const std::string& c : vla_cameras)
+        if (std::find(cameras.begin(), cameras.end(), c) == cameras.end()) cameras.push_back(c);
+    }
+  }
   const Scene scene = load_scene(a.get("scene"), cameras);
   so.calibration = scene.calibration;
   if (a.has("scene-mask")) {
     auto it = scene.drivable_masks.find(drivable_cam);
-    if (it == scene.drivable_masks.end())
+    if (drivable_cam.empty() || it == scene.drivable_masks.end())
       throw Error("--scene-mask: scene " + scene.dir + " has no drivable/" + drivable_cam + ".png");
     so.drivable_mask_size = std::make_pair(it->second.height, it->second.width);
   }
   so.profiling = true;
-  s->compile(so);
-  print_plan_summary(*s, so, a.get("model"));
+  const PlannerOptions po = planner_options(a, so);
+  auto planner = Planner::create(model, po, !a.has("no-verify"));
+  Session& s = planner->cycle();
+  print_plan_summary(s, so, model);
+  const bool async = planner->vla_rate() == VlaRate::asynchronous;
+  if (async) {
+    const Plan& v = planner->vla_plan()->plan();
+    std::printf("vla plan  %zu nodes, %.3f GFLOP, %d threads, arena %s, constants %s (asynchronous: every %d "
+                "cycles at most, staleness limit %.0f ms; cycle plan on %d threads)\n",
+                v.nodes().size(), v.total_flops() / 1e9, planner->vla_plan()->threads(),
+                format_bytes(v.arena_bytes()).c_str(), format_bytes(v.constant_bytes()).c_str(), po.vla_every,
+                po.staleness_ms, s.threads());
+  }
   std::printf("scene     %s (%zu cameras, command %s%s)\n", scene.dir.c_str(), scene.images.size(),
               scene.command.c_str(), a.has("scene-mask") ? ", drivable mask from the scene" : "");
 
-  bind_scene(*s, scene);
+  bind_scene(s, scene);
   std::vector<double> node_ms;
-  double min_ms = 0;
-  const double median = timed_runs(*s, repeat, &node_ms, &min_ms);
-  const PlanningResult r = read_planning_result(*s);
-  const std::vector<StageTime> stages = stage_times(*s, node_ms);
+  double min_ms = 0, median = 0;
+  // The scene is one frame: the ego pose is the same every cycle.
+  CycleInfo info;
+  if (!async) {
+    std::vector<double> total_ms;
+    node_ms.assign(s.plan().nodes().size(), 0.0);
+    planner->run_cycle(info);  // warm-up
+    for (int r = 0; r < repeat; ++r) {
+      planner->run_cycle(info);
+      total_ms.push_back(s.last_run_ms());
+      for (size_t i = 0; i < node_ms.size(); ++i) node_ms[i] += s.node_ms()[i] / repeat;
+    }
+    std::sort(total_ms.begin(), total_ms.end());
+    min_ms = total_ms.front();
+    median = total_ms[total_ms.size() / 2];
+  } else {
+    // Real time: cycles start --cycle-ms apart while the VLA passes run beside them.
+    double cycle_ms = 100;
+    if (a.has("cycle-ms")) {
+      char* end = nullptr;
+      cycle_ms = std::strtod(a.get("cycle-ms").c_str(), &end);
+      if (end == a.get("cycle-ms").c_str() || *end || !(cycle_ms >= 0))
+        throw UsageError{"--cycle-ms expects milliseconds >= 0, got '" + a.get("cycle-ms") + "'"};
+    }
+    std::printf("\n%6s %10s %10s  %-6s %s\n", "cycle", "time ms", "cycle ms", "source", "VLA result used");
+    const auto t0 = std::chrono::steady_clock::now();
+    std::vector<double> total_ms;
+    node_ms.assign(s.plan().nodes().size(), 0.0);
+    for (int c = 0; c < repeat; ++c) {
+      std::this_thread::sleep_until(t0 + std::chrono::duration<double, std::milli>(c * cycle_ms));
+      info.time_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+      planner->run_cycle(info);
+      total_ms.push_back(s.last_run_ms());
+      for (size_t i = 0; i < node_ms.size(); ++i) node_ms[i] += s.node_ms()[i] / repeat;
+      const VlaUsage& u = planner->last_vla_usage();
+      const PlanningResult cr = planner->read_result();
+      char used[160];
+      if (u.available)
+        std::snprintf(used, sizeof used, "pass %" PRId64 " (inputs of cycle %" PRId64 ", age %.1f ms)", u.pass,
+                      u.input_cycle, u.age_ms);
+      else
+        std::snprintf(used, sizeof used, "%s", u.stale ? "stale: ignored" : "none yet");
+      std::printf("%6d %10.1f %10.3f  %-6s %s%s\n", c, info.time_ms, s.last_run_ms(), cr.source.c_str(), used,
+                  u.pass_running ? ", a pass is running" : "");
+    }
+    std::sort(total_ms.begin(), total_ms.end());
+    min_ms = total_ms.front();
+    median = total_ms[total_ms.size() / 2];
+  }
+  const PlanningResult r = planner->read_result();
+  const std::vector<StageTime> stages = stage_times(s, node_ms);
 
-  std::printf("\nchosen    #%d from %s, score %.6f\n", r.chosen_index, r.source.c_str(), r.chosen_score);
+  if (r.source == "vla")
+    std::printf("\nchosen    the VLA trajectory, score %.6f\n", r.chosen_score);
+  else
+    std::printf("\nchosen    #%d from %s, score %.6f\n", r.chosen_index, r.source.c_str(), r.chosen_score);
   std::printf("arbiter   %s\n", r.arbiter_reason.c_str());
+  print_vla_line(r);
   std::printf("trajectory (x m, y m, heading rad) at 0.5 s steps:\n");
   for (size_t p = 0; p < r.trajectory.size(); ++p)
     std::printf("  t=%.1f  %8.3f %8.3f %8.4f\n", 0.5 * static_cast<double>(p + 1), r.trajectory[p][0],
                 r.trajectory[p][1], r.trajectory[p][2]);
-  std::printf("filter    %d kept, %d dropped%s\n", r.kept, r.dropped,
-              r.all_dropped ? " (every candidate would be dropped: none was)" : "");
-  std::printf("\ntop %zu candidates\n  %6s %9s", r.topk.size(), "index", "score");
-  for (const std::string& met : r.metrics) std::printf(" %7s", met.c_str());
-  std::printf("  kept\n");
-  for (const Candidate& c : r.topk) {
-    std::printf("  %6d %9.5f", c.index, c.rank_score);
-    for (float v : c.sub_scores) std::printf(" %7.4f", v);
-    std::printf("  %s\n", c.kept ? "yes" : "no");
+  if (!r.topk.empty()) {
+    std::printf("filter    %d kept, %d dropped%s\n", r.kept, r.dropped,
+                r.all_dropped ? " (every candidate would be dropped: none was)" : "");
+    std::printf("\ntop %zu E2E candidates\n  %6s %9s", r.topk.size(), "index", "score");
+    for (const std::string& met : r.metrics) std::printf(" %7s", met.c_str());
+    std::printf("  kept\n");
+    for (const Candidate& c : r.topk) {
+      std::printf("  %6d %9.5f", c.index, c.rank_score);
+      for (float v : c.sub_scores) std::printf(" %7.4f", v);
+      std::printf("  %s\n", c.kept ? "yes" : "no");
+    }
   }
-  std::printf("\nlatency over %d runs: median %.3f ms, min %.3f ms per cycle (mean per stage:", repeat, median,
-              min_ms);
+  std::printf("\nlatency over %d %s: median %.3f ms, min %.3f ms per cycle (mean per stage:", repeat,
+              async ? "cycles (the VLA pass runs beside them)" : "runs", median, min_ms);
   for (const StageTime& t : stages) std::printf(" %s %.3f", t.stage.c_str(), t.ms);
   std::printf(")\n");
   if (a.has("json")) {
-    write_text(a.get("json"), planning_result_json(*s, r, stages, median));
+    write_text(a.get("json"), planning_result_json(s, r, stages, median));
     std::printf("wrote %s\n", a.get("json").c_str());
   }
   if (a.has("viz")) {
-    write_visualization(a.get("viz"), *s, scene, r);
+    write_visualization(a.get("viz"), s, scene, r);
     std::printf("wrote %s\n", a.get("viz").c_str());
   }
   return 0;
@@ -318,7 +455,7 @@ int run_synthetic(const Args& a, SessionOptions so, int repeat) {
 
 int cmd_run(const std::vector<std::string>& argv) {
   std::set<std::string> options = kPlanOptions;
-  options.insert({"model", "repeat", "json", "scene", "viz"});
+  options.insert({"model", "repeat", "json", "scene", "viz", "vla", "vla-every", "vla-threads", "staleness", "cycle-ms"});
   std::set<std::string> flags = kPlanFlags;
   flags.erase("json");  // run --json takes a file
   flags.insert("scene-mask");
@@ -332,8 +469,8 @@ int cmd_run(const std::vector<std::string>& argv) {
   peek.verify_checksums = false;
   const std::string kind = ModelFile::open(a.get("model"), peek)->get_string("diffvla_pp.graph");
   if (kind == "diffvla_pp") return run_scene(a, so, repeat);
-  if (a.has("scene") || a.has("viz") || a.has("scene-mask"))
-    throw UsageError{"--scene, --viz and --scene-mask need a DiffVLA++ model (this one is '" + kind + "')"};
+  if (a.has("scene") || a.has("viz") || a.has("scene-mask") || a.has("vla"))
+    throw UsageError{"--scene, --viz, --scene-mask and --vla need a DiffVLA++ model (this one is '" + kind + "')"};
   return run_synthetic(a, so, repeat);
 }
 

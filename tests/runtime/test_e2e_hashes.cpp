@@ -1,10 +1,13 @@
-// Bit-exactness across machines: the tiny model's outputs on the golden scene must have the same
+// Bit-exactness across machines: a tiny model's outputs on the golden scene must have the same
 // FNV-1a 64 hashes on x86-64 (every level this CPU runs, forced scalar included), on aarch64 under
 // qemu (scalar, NEON, dotprod, i8mm) and for 1 and 2 threads. The hashes are stored in
-// tests/golden/e2e_tiny/runtime_hashes.txt, one line per (vocabulary source, output); the model
-// file itself is exported on the build host, so both architectures run the same bytes.
+// tests/golden/e2e_tiny/runtime_hashes.txt (the E2E file) and tests/golden/vla_tiny/
+// runtime_hashes.txt (both branches and the arbiter in one plan), one line per (vocabulary source,
+// output); the model file itself is exported on the build host, so both architectures run the same
+// bytes.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cinttypes>
 #include <cstdio>
 #include <cstdlib>
@@ -50,7 +53,11 @@ TEST(E2EHashes, OutputsMatchTheStoredHashesAtEveryLevelAndThreadCount) {
   OpenOptions peek;
   peek.verify_checksums = false;
   const std::string source = ModelFile::open(model, peek)->get_string("diffvla_pp.e2e.plan.vocab_source");
-  std::vector<std::string> cameras = ModelFile::open(model, peek)->get_string_array("diffvla_pp.e2e.cameras");
+  auto file = ModelFile::open(model, peek);
+  std::vector<std::string> cameras = file->get_string_array("diffvla_pp.e2e.cameras");
+  if (model_has_branch(*file, "vla"))  // a combined file: the VLA views too (a subset as a rule)
+    for (const std::string& c : file->get_string_array("diffvla_pp.vla.cameras"))
+      if (std::find(cameras.begin(), cameras.end(), c) == cameras.end()) cameras.push_back(c);
   const Scene scene = load_scene(scene_dir, cameras);
 
   const Hashes reference = run_and_hash(model, scene, Level::scalar, 1);
