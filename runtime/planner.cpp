@@ -8,6 +8,7 @@
 #include <cstring>
 
 #include "kernels/core/error.h"
+#include "kernels/math/sincos_f64.h"
 
 namespace dvr {
 
@@ -15,38 +16,9 @@ namespace {
 
 constexpr double kPi = 3.14159265358979323846;
 constexpr double kTwoPi = 2.0 * kPi;
-constexpr double kTwoOverPi = 0x1.45f306dc9c883p-1;
-// pi/2 in three parts; the first two have 33 significant bits, so k * part is exact for the small
-// k of a heading.
-constexpr double kPiOver2A = 0x1.921fb54400000p+0;
-constexpr double kPiOver2B = 0x1.0b4611a600000p-34;
-constexpr double kPiOver2C = 0x1.3198a2e037073p-69;
+using math::sin_cos_f64;
+using math::SinCos;
 
-struct SinCos {
-  double sin, cos;
-};
-
-// sin and cos from IEEE operations only: a = k pi/2 + r with |r| <= pi/4, Taylor series of r in
-// Horner form (error ~1e-16), then the quadrant of k.
-SinCos sin_cos(double a) {
-  const double k = std::nearbyint(a * kTwoOverPi);
-  const double r = ((a - k * kPiOver2A) - k * kPiOver2B) - k * kPiOver2C;
-  const double r2 = r * r;
-  double s = 1.0, c = 1.0;
-  for (int j = 12; j >= 1; --j) {
-    s = 1.0 - (r2 / ((2.0 * j) * (2.0 * j + 1.0))) * s;
-    c = 1.0 - (r2 / ((2.0 * j - 1.0) * (2.0 * j))) * c;
-  }
-  s = r * s;
-  switch (static_cast<int64_t>(k) & 3) {
-    case 0: return {s, c};
-    case 1: return {c, -s};
-    case 2: return {-s, -c};
-    default: return {-c, s};
-  }
-}
-
-// An angle in (-pi, pi].
 double wrap_angle(double a) {
   if (!std::isfinite(a)) return a;
   double w = std::remainder(a, kTwoPi);
@@ -64,8 +36,8 @@ double elapsed_ms(std::chrono::steady_clock::time_point t0) {
 void reexpress_trajectory(const float* traj, int64_t poses, const EgoPose& from, const EgoPose& to,
                           float* out) {
   const double dyaw = wrap_angle(from.yaw - to.yaw);
-  const SinCos r = sin_cos(dyaw);
-  const SinCos t = sin_cos(wrap_angle(to.yaw));
+  const SinCos r = sin_cos_f64(dyaw);
+  const SinCos t = sin_cos_f64(wrap_angle(to.yaw));
   const double dx = from.x - to.x, dy = from.y - to.y;
   const double ox = t.cos * dx + t.sin * dy, oy = t.cos * dy - t.sin * dx;
   for (int64_t p = 0; p < poses; ++p) {
@@ -77,7 +49,7 @@ void reexpress_trajectory(const float* traj, int64_t poses, const EgoPose& from,
 }
 
 EgoPose ego_motion(const EgoPose& from, const EgoPose& to) {
-  const SinCos f = sin_cos(wrap_angle(from.yaw));
+  const SinCos f = sin_cos_f64(wrap_angle(from.yaw));
   const double dx = to.x - from.x, dy = to.y - from.y;
   return {f.cos * dx + f.sin * dy, f.cos * dy - f.sin * dx, wrap_angle(to.yaw - from.yaw)};
 }

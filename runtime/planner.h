@@ -39,9 +39,9 @@ struct EgoPose {
 
 // Re-expresses `poses` (x, y, heading) given in the ego frame at `from` in the ego frame at `to`:
 //   p' = R(yaw_from - yaw_to) p + R(-yaw_to) (t_from - t_to),  h' = h + yaw_from - yaw_to
-// with h' wrapped to (-pi, pi]. Computed in double precision with the file's own IEEE-only sine
-// and cosine, rounded once to float, so it gives the same bits on every machine; `out` may be
-// `traj`.
+// with h' wrapped to (-pi, pi]. Computed in double precision with the IEEE-only sine and cosine
+// of kernels/math/sincos_f64.h, rounded once to float, so it gives the same bits on every
+// machine; `out` may be `traj`.
 void reexpress_trajectory(const float* traj, int64_t poses, const EgoPose& from, const EgoPose& to,
                           float* out);
 // The motion from `from` to `to` in the frame of `from`: (dx, dy, dyaw), dyaw wrapped.

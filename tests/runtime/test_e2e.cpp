@@ -6,7 +6,6 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
-#include <atomic>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -21,51 +20,7 @@
 #include "kernels/core/error.h"
 #include "runtime/model_gen.h"
 #include "runtime/session.h"
-
-// Allocation counting, as in test_session.cpp: the malloc family forwards to glibc.
-namespace {
-std::atomic<bool> g_counting{false};
-std::atomic<long> g_allocations{0};
-inline void count() {
-  if (g_counting.load(std::memory_order_relaxed))
-    g_allocations.fetch_add(1, std::memory_order_relaxed);
-}
-}  // namespace
-
-extern "C" {
-void* __libc_malloc(size_t);
-void* __libc_calloc(size_t, size_t);
-void* __libc_realloc(void*, size_t);
-void* __libc_memalign(size_t, size_t);
-void __libc_free(void*);
-
-void* malloc(size_t n) {
-  count();
-  return __libc_malloc(n);
-}
-void* calloc(size_t a, size_t b) {
-  count();
-  return __libc_calloc(a, b);
-}
-void* realloc(void* p, size_t n) {
-  count();
-  return __libc_realloc(p, n);
-}
-void* memalign(size_t a, size_t n) {
-  count();
-  return __libc_memalign(a, n);
-}
-void* aligned_alloc(size_t a, size_t n) {
-  count();
-  return __libc_memalign(a, n);
-}
-int posix_memalign(void** out, size_t a, size_t n) {
-  count();
-  *out = __libc_memalign(a, n);
-  return *out ? 0 : 12;
-}
-void free(void* p) { __libc_free(p); }
-}
+#include "tests/support/alloc_counter.h"
 
 namespace dvr {
 namespace {
@@ -212,11 +167,9 @@ TEST(E2E, RepeatedRunsAllocateNothingAndGiveTheSameBytes) {
   fill_inputs(*s, 3);
   s->run();
   const auto first = outputs_of(*s);
-  g_allocations = 0;
-  g_counting = true;
+  test::start_counting_allocations();
   for (int i = 0; i < 5; ++i) s->run();
-  g_counting = false;
-  EXPECT_EQ(g_allocations.load(), 0);
+  EXPECT_EQ(test::stop_counting_allocations(), 0);
   EXPECT_EQ(outputs_of(*s), first);
 }
 

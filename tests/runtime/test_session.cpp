@@ -2,7 +2,6 @@
 
 #include <unistd.h>
 
-#include <atomic>
 #include <cmath>
 #include <cstdlib>
 #include <cstring>
@@ -14,51 +13,7 @@
 #include "kernels/gemm/gemm_f32.h"
 #include "runtime/model_gen.h"
 #include "runtime/session.h"
-
-// Allocation counting: the malloc family is replaced for this test binary and forwards to glibc.
-// operator new and every container allocate through malloc, as do the OpenMP runtime's threads.
-namespace {
-std::atomic<bool> g_counting{false};
-std::atomic<long> g_allocations{0};
-inline void count() {
-  if (g_counting.load(std::memory_order_relaxed)) g_allocations.fetch_add(1, std::memory_order_relaxed);
-}
-}  // namespace
-
-extern "C" {
-void* __libc_malloc(size_t);
-void* __libc_calloc(size_t, size_t);
-void* __libc_realloc(void*, size_t);
-void* __libc_memalign(size_t, size_t);
-void __libc_free(void*);
-
-void* malloc(size_t n) {
-  count();
-  return __libc_malloc(n);
-}
-void* calloc(size_t a, size_t b) {
-  count();
-  return __libc_calloc(a, b);
-}
-void* realloc(void* p, size_t n) {
-  count();
-  return __libc_realloc(p, n);
-}
-void* memalign(size_t a, size_t n) {
-  count();
-  return __libc_memalign(a, n);
-}
-void* aligned_alloc(size_t a, size_t n) {
-  count();
-  return __libc_memalign(a, n);
-}
-int posix_memalign(void** out, size_t a, size_t n) {
-  count();
-  *out = __libc_memalign(a, n);
-  return *out ? 0 : 12;
-}
-void free(void* p) { __libc_free(p); }
-}
+#include "tests/support/alloc_counter.h"
 
 namespace dvr {
 namespace {
@@ -79,12 +34,16 @@ void fill(Session& s) {
 }
 
 TEST(Session, AllocationCounterSeesAllocations) {
-  g_allocations = 0;
-  g_counting = true;
-  std::vector<int>* v = new std::vector<int>(100);
-  g_counting = false;
+  // Through volatile pointers, so that the compiler can neither elide nor merge the allocations.
+  std::vector<int>* volatile v = nullptr;
+  void* (*volatile allocate)(size_t) = std::malloc;
+  test::start_counting_allocations();
+  v = new std::vector<int>(100);
+  void* p = allocate(64);
+  const long allocations = test::stop_counting_allocations();
+  std::free(p);
   delete v;
-  EXPECT_GE(g_allocations.load(), 2);  // the vector object and its buffer
+  EXPECT_EQ(allocations, 3);  // the vector object, its buffer and the malloc
 }
 
 TEST(Session, RunPerformsNoHeapAllocation) {
@@ -95,11 +54,9 @@ TEST(Session, RunPerformsNoHeapAllocation) {
   s->compile(o);
   fill(*s);
   s->run();
-  g_allocations = 0;
-  g_counting = true;
+  test::start_counting_allocations();
   for (int i = 0; i < 20; ++i) s->run();
-  g_counting = false;
-  EXPECT_EQ(g_allocations.load(), 0);
+  EXPECT_EQ(test::stop_counting_allocations(), 0);
 }
 
 TEST(Session, BudgetTooSmallFailsSayingHowMuchIsNeeded) {

@@ -7,7 +7,6 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
-#include <atomic>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -22,51 +21,7 @@
 #include "runtime/model_gen.h"
 #include "runtime/planner.h"
 #include "runtime/session.h"
-
-// Allocation counting, as in test_session.cpp: the malloc family forwards to glibc.
-namespace {
-std::atomic<bool> g_counting{false};
-std::atomic<long> g_allocations{0};
-inline void count() {
-  if (g_counting.load(std::memory_order_relaxed))
-    g_allocations.fetch_add(1, std::memory_order_relaxed);
-}
-}  // namespace
-
-extern "C" {
-void* __libc_malloc(size_t);
-void* __libc_calloc(size_t, size_t);
-void* __libc_realloc(void*, size_t);
-void* __libc_memalign(size_t, size_t);
-void __libc_free(void*);
-
-void* malloc(size_t n) {
-  count();
-  return __libc_malloc(n);
-}
-void* calloc(size_t a, size_t b) {
-  count();
-  return __libc_calloc(a, b);
-}
-void* realloc(void* p, size_t n) {
-  count();
-  return __libc_realloc(p, n);
-}
-void* memalign(size_t a, size_t n) {
-  count();
-  return __libc_memalign(a, n);
-}
-void* aligned_alloc(size_t a, size_t n) {
-  count();
-  return __libc_memalign(a, n);
-}
-int posix_memalign(void** out, size_t a, size_t n) {
-  count();
-  *out = __libc_memalign(a, n);
-  return *out ? 0 : 12;
-}
-void free(void* p) { __libc_free(p); }
-}
+#include "tests/support/alloc_counter.h"
 
 namespace dvr {
 namespace {
@@ -158,11 +113,9 @@ TEST(VlaSession, RepeatedRunsAllocateNothing) {
   auto s = compiled(Branches::all, 2);
   bind_inputs(*s, 3, kStraight);
   s->run();
-  g_allocations = 0;
-  g_counting = true;
+  test::start_counting_allocations();
   for (int i = 0; i < 10; ++i) s->run();
-  g_counting = false;
-  EXPECT_EQ(g_allocations.load(), 0);
+  EXPECT_EQ(test::stop_counting_allocations(), 0);
 }
 
 TEST(VlaPlan, ReportsTheKeysAndValuesUnderTheirOwnBudgetCategory) {
@@ -451,12 +404,10 @@ TEST(Planner, AsynchronousCyclesAllocateNothing) {
     p->run_cycle({10.0 * c, {}});
     p->wait_vla_idle();
   }
-  g_allocations = 0;
-  g_counting = true;
+  test::start_counting_allocations();
   for (int c = 4; c < 40; ++c) p->run_cycle({10.0 * c, {0.1 * c, 0, 0.01 * c}});
   p->wait_vla_idle();
-  g_counting = false;
-  EXPECT_EQ(g_allocations.load(), 0);
+  EXPECT_EQ(test::stop_counting_allocations(), 0);
 }
 
 TEST(Planner, ABudgetCoversBothArenas) {
