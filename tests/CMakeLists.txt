@@ -133,6 +133,20 @@ if(NOT DVR_KERNELS_ONLY)
     target_link_libraries(test_vla_golden PRIVATE dvr_runtime dvr_opencv)
     set_tests_properties(test_vla_golden PROPERTIES FIXTURES_REQUIRED vla_tiny_model
                          ENVIRONMENT "${_dvr_vla_tiny_env}")
+    # The CLIP encoder linears in 8-bit blocks (export --vision-weights q8_0): the agreement
+    # with tests/golden/vla_tiny_q8_vision and, on that model, the exactness tests.
+    add_test(NAME vla_tiny_q8_vision_export
+             COMMAND /usr/bin/python3 -m dvr_model export --config tiny --branches e2e,vla
+                     --seed 1 --llm-weights q4_0 --vision-weights q8_0 --quiet
+                     --out ${CMAKE_CURRENT_BINARY_DIR}/vla_tiny_q8_vision_seed1.dvr)
+    set_tests_properties(vla_tiny_q8_vision_export PROPERTIES FIXTURES_SETUP vla_tiny_q8_vision
+                         ENVIRONMENT "${_dvr_py_env}")
+    set(_dvr_vla_q8v_env "DVR_VLA_MODEL=${CMAKE_CURRENT_BINARY_DIR}/vla_tiny_q8_vision_seed1.dvr;DVR_VLA_GOLDEN_DIR=${PROJECT_SOURCE_DIR}/tests/golden/vla_tiny_q8_vision;DVR_VLA_SCENE_DIR=${PROJECT_SOURCE_DIR}/tests/golden/e2e_tiny/scene")
+    add_test(NAME test_vla_golden_q8_vision COMMAND test_vla_golden --gtest_color=no)
+    add_test(NAME test_vla_q8_vision
+             COMMAND test_vla --gtest_color=no --gtest_filter=VlaExactness.*:VlaSession.*)
+    set_tests_properties(test_vla_golden_q8_vision test_vla_q8_vision PROPERTIES
+                         FIXTURES_REQUIRED vla_tiny_q8_vision ENVIRONMENT "${_dvr_vla_q8v_env}")
     # Medium: full widths, 2 views, 2 LLM layers over 301 tokens (a 1.0 GB file, ~1 min).
     if(EXISTS "${DVR_VOCAB_DIR}/trajectory_anchors_8192.npy")
       add_test(NAME vla_medium_export

@@ -264,6 +264,17 @@ class VlaBuilder {
     const int b = weight(p + ".bias", {out});
     return node("linear", p, {x, w, b}, {{"act", attr_str(relu ? "relu" : "none")}});
   }
+  // A CLIP encoder linear: float32 (gemm_f32_nr16) or, when the exporter stored it in 8-bit
+  // blocks (--vision-weights q8_0), on 8-bit activation rows with its float32 bias.
+  int vision_linear(int x, const std::string& p, int64_t in, int64_t out) {
+    const TensorInfo* w = m_.find_tensor(p + ".weight");
+    const std::string q8 = qweight_layout_name(QWeightType::q8_0);
+    if (!w || w->layout != q8) return linear(x, p, in, out);
+    const int wq = weight(p + ".weight", {out, in}, q8, DType::u8);
+    const int b = weight(p + ".bias", {out});
+    return node("qlinear_q8_0", p, {quantize(x, p + ".q8"), wq, b},
+                {{"col_begin", attr_int(0)}, {"col_end", attr_int(out)}});
+  }
   int layer_norm(int x, const std::string& p, int64_t n, double eps) {
     return node("layer_norm", p, {x, weight(p + ".weight", {n}), weight(p + ".bias", {n})},
                 {{"eps", attr_float(eps)}});
@@ -337,7 +348,7 @@ int VlaBuilder::vision(const VlaHyper& h) {
   for (int64_t i = 0; i < h.vision_layers; ++i) {
     const std::string p = v + "layers." + std::to_string(i);
     const int hn = layer_norm(x, p + ".norm1", d, h.vision_eps);
-    const int qkv = linear(hn, p + ".attn_qkv", d, 3 * d);
+    const int qkv = vision_linear(hn, p + ".attn_qkv", d, 3 * d);
     const int o = node("flash_attention", p + ".attention", {qkv, qkv},
                        {{"heads", attr_int(h.vision_heads)},
                         {"head_dim", attr_int(d / h.vision_heads)},
@@ -346,10 +357,11 @@ int VlaBuilder::vision(const VlaHyper& h) {
                         {"q_col", attr_int(0)},
                         {"k_col", attr_int(d)},
                         {"v_col", attr_int(2 * d)}});
-    x = node("add", p + ".attn_residual", {x, linear(o, p + ".attn_out", d, d)});
+    x = node("add", p + ".attn_residual", {x, vision_linear(o, p + ".attn_out", d, d)});
     const int h2 = layer_norm(x, p + ".norm2", d, h.vision_eps);
-    const int f = activation(linear(h2, p + ".mlp_fc1", d, h.mlp), p + ".quick_gelu", "quick_gelu");
-    x = node("add", p + ".mlp_residual", {x, linear(f, p + ".mlp_fc2", h.mlp, d)});
+    const int f =
+        activation(vision_linear(h2, p + ".mlp_fc1", d, h.mlp), p + ".quick_gelu", "quick_gelu");
+    x = node("add", p + ".mlp_residual", {x, vision_linear(f, p + ".mlp_fc2", h.mlp, d)});
   }
   x = reshape(x, "vla.vision.features", {V, 1 + T, d});
   expose(x, "vla.clip_output");

@@ -112,14 +112,38 @@ std::vector<float> cut(const float* t, int64_t batch, int64_t R, int64_t C, int6
 //   limits are 5 times those figures, as the README advises; the ranking score, a weighted sum of
 //   the sub-scores, is allowed sum_m w_m times the sub-score limit (its errors need not cancel as
 //   they happened to in the emulation: measured 1.3e-2 on medium against the emulation's 2.2e-3).
+// - With the CLIP encoder linears in 8-bit blocks (export --vision-weights q8_0, golden key
+//   golden.vision.linear_weights), the CLIP tower runs on 8-bit activations as well: the stages
+//   from the CLIP features to the LLM input are checked by relative rms instead, and every limit
+//   is 5 times the effect of the emulated activation quantisation the golden stores
+//   (golden.act_quant.*, measured by the reference: its README lists them).
 struct Tolerances {
   double f32_atol, f32_rtol;
   double action_rel_rms, traj_abs, scores_abs;
+  bool quantised_vision = false;
+  double clip_rel_rms = 0, adapter_rel_rms = 0, visual_rel_rms = 0, llm_input_rel_rms = 0;
 };
 
-Tolerances tolerances(const std::string& config) {
-  if (config == "tiny") return {2e-5, 2e-5, 5 * 1.38e-2, 5 * 4.31e-2, 5 * 2.15e-4};
-  return {1e-3, 1e-3, 5 * 1.08e-2, 5 * 1.97e-2, 5 * 7.81e-3};
+Tolerances tolerances(const ModelFile& golden) {
+  const std::string config = golden.get_string("golden.config");
+  Tolerances t = config == "tiny"
+                     ? Tolerances{2e-5, 2e-5, 5 * 1.38e-2, 5 * 4.31e-2, 5 * 2.15e-4}
+                     : Tolerances{1e-3, 1e-3, 5 * 1.08e-2, 5 * 1.97e-2, 5 * 7.81e-3};
+  const MetaValue* vision = golden.find_meta("golden.vision.linear_weights");
+  if (vision && vision->s.rfind("q8", 0) == 0) {
+    auto emulated = [&](const char* k) {
+      return 5 * golden.get_float(std::string("golden.act_quant.") + k);
+    };
+    t.quantised_vision = true;
+    t.clip_rel_rms = emulated("clip_features_rel_rms");
+    t.adapter_rel_rms = emulated("adapter_out_rel_rms");
+    t.visual_rel_rms = emulated("visual_tokens_rel_rms");
+    t.llm_input_rel_rms = emulated("llm_input_rel_rms");
+    t.action_rel_rms = emulated("action_hidden_rel_rms");
+    t.traj_abs = emulated("traj_max_abs");
+    t.scores_abs = emulated("scores_max_abs");
+  }
+  return t;
 }
 
 class VlaGolden : public ::testing::Test {
@@ -162,8 +186,7 @@ TEST_F(VlaGolden, EveryStageTheScoresAndTheArbiterMatchTheReference) {
   bind(*s);
   s->run();
   const ModelFile& m = s->model();
-  const std::string config = golden_->get_string("golden.config");
-  const Tolerances tol = tolerances(config);
+  const Tolerances tol = tolerances(*golden_);
   const std::vector<std::string>& cams = m.get_string_array("diffvla_pp.vla.cameras");
   const int64_t V = static_cast<int64_t>(cams.size());
   const int64_t S = m.get_int_array("diffvla_pp.vla.input_size")[0];
@@ -201,13 +224,27 @@ TEST_F(VlaGolden, EveryStageTheScoresAndTheArbiterMatchTheReference) {
     // differs by ~1e-6, times pixel steps of up to 255 over a std of ~68 (measured: 1.3e-5 at
     // 0.48). The tolerance leaves a margin of 2.5.
     expect_close("vla_input", all.data(), floats(*input), count(*input), 3e-5, 1e-5);
-    expect_close("clip_features", features.data(), floats(golden_->tensor("clip_features")),
-                 count(golden_->tensor("clip_features")), tol.f32_atol, tol.f32_rtol);
+    if (tol.quantised_vision) {
+      expect_relative_rms("clip_features", features.data(),
+                          floats(golden_->tensor("clip_features")),
+                          count(golden_->tensor("clip_features")), tol.clip_rel_rms);
+    } else {
+      expect_close("clip_features", features.data(), floats(golden_->tensor("clip_features")),
+                   count(golden_->tensor("clip_features")), tol.f32_atol, tol.f32_rtol);
+    }
     for (const char* name : {"adapter_out", "visual_tokens", "llm_input"}) {
       const TensorInfo& want = golden_->tensor(name);
       const TensorRef got = s->output(std::string("vla.") + name);
       ASSERT_EQ(got.numel(), count(want)) << name;
-      expect_close(name, got.f32(), floats(want), count(want), tol.f32_atol, tol.f32_rtol);
+      if (tol.quantised_vision) {
+        const std::string n = name;
+        const double limit = n == "adapter_out"     ? tol.adapter_rel_rms
+                             : n == "visual_tokens" ? tol.visual_rel_rms
+                                                    : tol.llm_input_rel_rms;
+        expect_relative_rms(name, got.f32(), floats(want), count(want), limit);
+      } else {
+        expect_close(name, got.f32(), floats(want), count(want), tol.f32_atol, tol.f32_rtol);
+      }
     }
   } else {
     const TensorInfo& tokens = golden_->tensor("slice.clip_tokens");

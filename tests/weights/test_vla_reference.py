@@ -527,6 +527,36 @@ class Exporter(unittest.TestCase):
             np.testing.assert_array_equal(mf.array("vla.llm.embed_tokens.weight"),
                                           sd["model.embed_tokens.weight"])
 
+    def test_vision_linears_in_8_bit_blocks_are_the_dequantised_reference_weights(self):
+        path = os.path.join(self.tmp.name, "q8_vision.dvr")
+        export_model("tiny", ("vla",), 4, path, SeededWeights(TINY, 4), synthetic_prompt(TINY),
+                     qlayouts.Q8_0_X16, qlayouts.Q4_0_X16, vision_layout=qlayouts.Q8_0_X16)
+        m = vla.build(TINY, 4)
+        vla.use_stored_vision_weights(m, "q8_0_x16")
+        e = "vision_model.encoder.layers.0."
+        sd = {k: v.detach().numpy() for k, v in m.state_dict().items()}
+        with ModelFile(path) as mf, ModelFile(self.path) as f32:
+            self.assertEqual(mf.metadata["diffvla_pp.vla.vision.linear_weights"], "q8_0_x16")
+            self.assertNotIn("diffvla_pp.vla.vision.linear_weights", f32.metadata)
+            qkv = [e + f"self_attn.{x}_proj" for x in "qkv"]
+            for name, n, k, parts in (("attn_qkv", 96, 32, qkv),
+                                      ("attn_out", 32, 32, [e + "self_attn.out_proj"]),
+                                      ("mlp_fc1", 128, 32, [e + "mlp.fc1"]),
+                                      ("mlp_fc2", 32, 128, [e + "mlp.fc2"])):
+                t = f"vla.vision.layers.0.{name}"
+                self.assertEqual((mf.tensor(t + ".weight").layout, mf.tensor(t + ".bias").layout),
+                                 ("q8_0_x16", "row_major"), name)
+                w = qlayouts.dequantize("q8_0_x16", bytes(mf.tensor_bytes(t + ".weight")), n, k)
+                np.testing.assert_array_equal(
+                    w, np.concatenate([sd[p + ".weight"] for p in parts]), err_msg=name)
+                np.testing.assert_array_equal(
+                    mf.array(t + ".bias"), f32.array(t + ".bias"), err_msg=name)
+            # Everything else is the float32 file's.
+            for t in f32.tensors:
+                if not any(x in t.name for x in ("attn_qkv", "attn_out", "mlp_fc")):
+                    self.assertEqual(bytes(mf.tensor_bytes(t.name)),
+                                     bytes(f32.tensor_bytes(t.name)), t.name)
+
     def test_combined_file_holds_both_branches_and_the_same_vla_tensors(self):
         path = os.path.join(self.tmp.name, "both.dvr")
         export_tiny(path, seed=4, attn=qlayouts.Q8_0_X16, ffn=qlayouts.Q4_0_X16,

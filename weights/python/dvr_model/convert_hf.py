@@ -90,13 +90,13 @@ def collect(cfg, inputs, seed, say):
 
 
 def convert(cfg, inputs, out_path, attn_layout, ffn_layout, prompt, seed=1, branches=("vla",),
-            progress=None):
+            progress=None, vision_layout=None):
     from dvr_model.export import export_model
     say = progress or (lambda m: None)
     src, files, _ = collect(cfg, inputs, seed, say)
     try:
         return export_model(cfg.name, branches, seed, out_path, src, prompt, attn_layout,
-                            ffn_layout, say)
+                            ffn_layout, say, vision_layout=vision_layout)
     finally:
         for f in files:
             f.close()
@@ -121,5 +121,6 @@ def main(args):
     attn, ffn = export_vla.layouts_from_args(a.llm_weights, a.attn_weights)
     say = None if a.quiet else (lambda m: print(m, file=sys.stderr, flush=True))
     convert(cfg, {k: getattr(a, k) for k in SOURCE_ORDER}, a.out, attn, ffn,
-            export_vla.prompt_from_args(cfg, a), a.seed, parse_branches(a.branches), say)
+            export_vla.prompt_from_args(cfg, a), a.seed, parse_branches(a.branches), say,
+            vision_layout=export_vla.VISION_CHOICES[a.vision_weights])
     return 0

@@ -28,8 +28,9 @@ def parse_branches(text):
 
 
 def export_model(cfg_name, branches, seed, out_path, vla_source=None, prompt=None,
-                 attn_layout=None, ffn_layout=None, progress=None):
-    """Writes the file. vla_source / prompt / layouts are needed when "vla" is in branches."""
+                 attn_layout=None, ffn_layout=None, progress=None, vision_layout=None):
+    """Writes the file. vla_source / prompt / layouts are needed when "vla" is in branches
+    (vision_layout: the CLIP encoder linears, gemm_f32_nr16 when None)."""
     from dvr_model.reference.vla_config import vla_config
     say = progress or (lambda m: None)
     t0 = time.time()
@@ -51,8 +52,11 @@ def export_model(cfg_name, branches, seed, out_path, vla_source=None, prompt=Non
     w.set_string_array("diffvla_pp.branches", list(branches))
     if "vla" in branches:
         vcfg = vla_config(cfg_name)
-        export_vla.set_metadata(w, vcfg, prompt, attn_layout, ffn_layout, vla_source.description)
-        tensors += export_vla.file_tensors(vcfg, vla_source, attn_layout, ffn_layout)
+        vision_layout = vision_layout or export_vla.VISION_CHOICES["f32"]
+        export_vla.set_metadata(w, vcfg, prompt, attn_layout, ffn_layout, vla_source.description,
+                                vision_layout)
+        tensors += export_vla.file_tensors(vcfg, vla_source, attn_layout, ffn_layout,
+                                           vision_layout)
     what = " + ".join(b.upper() for b in branches)
     converted = "vla" in branches and not vla_source.description.startswith("seeded")
     w.set_string("general.name", f"DiffVLA++ {what} ({cfg_name}, "
@@ -85,5 +89,6 @@ def main(args):
     attn, ffn = export_vla.layouts_from_args(a.llm_weights, a.attn_weights)
     export_model(a.config, branches, a.seed, a.out, SeededWeights(vcfg, a.seed),
                  export_vla.prompt_from_args(vcfg, a), attn, ffn,
-                 None if a.quiet else lambda m: print(m, file=sys.stderr, flush=True))
+                 None if a.quiet else lambda m: print(m, file=sys.stderr, flush=True),
+                 vision_layout=export_vla.VISION_CHOICES[a.vision_weights])
     return 0

@@ -27,6 +27,8 @@ from dvr_model.vla_weights import SeededWeights, param_specs
 PREFIX = "vla."
 KEY = "diffvla_pp.vla."
 WEIGHT_CHOICES = {"q4_0": qlayouts.Q4_0_X16, "q8_0": qlayouts.Q8_0_X16}
+# The CLIP encoder linears: float32 (default) or 8-bit blocks (then run on 8-bit activations).
+VISION_CHOICES = {"f32": layouts.GEMM_F32_NR16, "q8_0": qlayouts.Q8_0_X16}
 
 
 class VlaTensor:
@@ -94,7 +96,17 @@ def _linear_quantised(name, src, weights, layout):
                      n * k)
 
 
-def file_tensors(cfg, src, attn_layout, ffn_layout):
+def _linear_vision(name, src, weights, biases, layout):
+    """A CLIP encoder linear: gemm_f32_nr16, or a quantised weight with a float32 bias."""
+    if layout == layouts.GEMM_F32_NR16:
+        return _linear_f32(name, src, weights, biases)
+    n = sum(src.shape(w)[0] for w in weights)
+    return [_linear_quantised(name, src, weights, layout),
+            VlaTensor(name + ".bias", "row_major", "f32", (n,), 4 * n,
+                      lambda: _rows_of_parts(src, biases)(0, n), n)]
+
+
+def file_tensors(cfg, src, attn_layout, ffn_layout, vision_layout=layouts.GEMM_F32_NR16):
     """Every VLA tensor of the file, in file order (weights/VLA.md's tensor table)."""
     hf = _expect_shapes(src, cfg)
     t = []
@@ -115,14 +127,16 @@ def file_tensors(cfg, src, attn_layout, ffn_layout):
         for part in ("weight", "bias"):
             t.append(_row_major(f"{o}norm1.{part}", src, hf(f"{h}layer_norm1.{part}"), (d,)))
         qkv = [hf(f"{h}self_attn.{x}_proj.weight") for x in "qkv"]
-        t += _linear_f32(o + "attn_qkv", src, qkv, [hf(f"{h}self_attn.{x}_proj.bias")
-                                                      for x in "qkv"])
-        t += _linear_f32(o + "attn_out", src, [hf(h + "self_attn.out_proj.weight")],
-                         [hf(h + "self_attn.out_proj.bias")])
+        t += _linear_vision(o + "attn_qkv", src, qkv, [hf(f"{h}self_attn.{x}_proj.bias")
+                                                         for x in "qkv"], vision_layout)
+        t += _linear_vision(o + "attn_out", src, [hf(h + "self_attn.out_proj.weight")],
+                            [hf(h + "self_attn.out_proj.bias")], vision_layout)
         for part in ("weight", "bias"):
             t.append(_row_major(f"{o}norm2.{part}", src, hf(f"{h}layer_norm2.{part}"), (d,)))
-        t += _linear_f32(o + "mlp_fc1", src, [hf(h + "mlp.fc1.weight")], [hf(h + "mlp.fc1.bias")])
-        t += _linear_f32(o + "mlp_fc2", src, [hf(h + "mlp.fc2.weight")], [hf(h + "mlp.fc2.bias")])
+        t += _linear_vision(o + "mlp_fc1", src, [hf(h + "mlp.fc1.weight")],
+                            [hf(h + "mlp.fc1.bias")], vision_layout)
+        t += _linear_vision(o + "mlp_fc2", src, [hf(h + "mlp.fc2.weight")],
+                            [hf(h + "mlp.fc2.bias")], vision_layout)
     for j in (1, 2, 3):
         a = f"driving_adapter.fc{j}"
         t += _linear_f32(f"{PREFIX}adapter.fc{j}", src, [hf(a + ".weight")], [hf(a + ".bias")])
@@ -180,7 +194,8 @@ def set_rig_metadata(w, cfg_name, seed):
     return rig
 
 
-def set_metadata(w, cfg, prompt, attn_layout, ffn_layout, weights_source):
+def set_metadata(w, cfg, prompt, attn_layout, ffn_layout, weights_source,
+                 vision_layout=layouts.GEMM_F32_NR16):
     """Every diffvla_pp.vla.* hyper-parameter of VLA.md, in the page's order."""
     prompt.check(cfg)
     for command in COMMANDS:
@@ -196,6 +211,8 @@ def set_metadata(w, cfg, prompt, attn_layout, ffn_layout, weights_source):
     w.set_i64(KEY + "vision.layers", cfg.vision_layers)
     w.set_i64(KEY + "vision.tower_layers", cfg.vision_tower_layers)
     w.set_f32(KEY + "vision.norm_eps", cfg.vision_norm_eps)
+    if vision_layout != layouts.GEMM_F32_NR16:  # absent: float32 (files stay as they were)
+        w.set_string(KEY + "vision.linear_weights", vision_layout)
     w.set_i64(KEY + "adapter.hidden", cfg.adapter_hidden)
     w.set_i64(KEY + "adapter.tokens", cfg.adapter_tokens)
     w.set_i64(KEY + "projector.hidden", cfg.projector_hidden)
@@ -254,12 +271,13 @@ def layouts_from_args(llm_weights, attn_weights=None):
     return WEIGHT_CHOICES[attn_weights or llm_weights], ffn
 
 
-def export_vla(cfg, out_path, source, prompt, attn_layout, ffn_layout, seed, progress=None):
+def export_vla(cfg, out_path, source, prompt, attn_layout, ffn_layout, seed, progress=None,
+               vision_layout=layouts.GEMM_F32_NR16):
     """A file holding only the VLA branch (plus the rig): the runtime can run it but not score
     its trajectory, which needs the E2E branch (export.export_model writes both)."""
     from dvr_model.export import export_model
     return export_model(cfg.name, ("vla",), seed, out_path, source, prompt, attn_layout,
-                        ffn_layout, progress)
+                        ffn_layout, progress, vision_layout=vision_layout)
 
 
 def add_arguments(p):
@@ -270,6 +288,9 @@ def add_arguments(p):
                    help="quantisation of the LLM linears (default q4_0)")
     p.add_argument("--attn-weights", choices=sorted(WEIGHT_CHOICES),
                    help="quantisation of the attention linears (default: --llm-weights)")
+    p.add_argument("--vision-weights", choices=sorted(VISION_CHOICES), default="f32",
+                   help="the CLIP encoder linears: f32 (default) or q8_0 (8-bit blocks, run on "
+                        "8-bit activations)")
     p.add_argument("--tokenizer", help="LLaMA tokenizer.model: encode the prompt with it "
                                        "(needs python3-sentencepiece); default: synthetic ids")
     p.add_argument("--out", required=True)
@@ -290,5 +311,6 @@ def main(args):
     cfg = vla_config(a.config)
     attn, ffn = layouts_from_args(a.llm_weights, a.attn_weights)
     export_vla(cfg, a.out, SeededWeights(cfg, a.seed), prompt_from_args(cfg, a), attn, ffn,
-               a.seed, None if a.quiet else lambda m: print(m, file=sys.stderr, flush=True))
+               a.seed, None if a.quiet else lambda m: print(m, file=sys.stderr, flush=True),
+               vision_layout=VISION_CHOICES[a.vision_weights])
     return 0

@@ -35,10 +35,10 @@ TENSORS = ("vla_input", "clip_features", "adapter_out", "visual_tokens", "llm_in
 _RENAME = {"input": "vla_input", "traj": "traj_vla"}
 
 
-def emulate_activation_quantisation(model):
-    """Forward pre-hooks on the LLM linears that replace each input row by its q8 rows value
-    (kernels/qgemm/qgemm.h): per block of 32, d = amax / 127, q = rint(clamp(x / d, -127, 127)),
-    x' = q d. Returns the hook handles."""
+def emulate_activation_quantisation(model, vision=False):
+    """Forward pre-hooks on the LLM linears (and, with `vision`, the CLIP encoder linears) that
+    replace each input row by its q8 rows value (kernels/qgemm/qgemm.h): per block of 32,
+    d = amax / 127, q = rint(clamp(x / d, -127, 127)), x' = q d. Returns the hook handles."""
     import torch
 
     def hook(module, inputs):
@@ -54,6 +54,10 @@ def emulate_activation_quantisation(model):
         for name in ("self_attn.q_proj", "self_attn.k_proj", "self_attn.v_proj",
                      "self_attn.o_proj", "mlp.gate_proj", "mlp.up_proj", "mlp.down_proj"):
             handles.append(layer.get_submodule(name).register_forward_pre_hook(hook))
+    if vision:
+        from dvr_model.reference import vla
+        for lin in vla.vision_linears(model):
+            handles.append(lin.register_forward_pre_hook(hook))
     return handles
 
 
@@ -62,14 +66,17 @@ def relative_rms(a, b):
     return float(np.sqrt(((a - b) ** 2).mean() / max((b ** 2).mean(), 1e-300)))
 
 
-def run(cfg_name, seed, attn_layout, ffn_layout, progress, tolerance=True):
+def run(cfg_name, seed, attn_layout, ffn_layout, progress, tolerance=True, vision_layout=None):
     import torch
     from dvr_model.export import export_model
     from dvr_model.reference import e2e, vla
     from dvr_model.reference.config import config as e2e_config
     from dvr_model.reference.vla_config import synthetic_prompt, vla_config
     from dvr_model.vla_weights import SeededWeights
+    from dvr_model.export_vla import VISION_CHOICES
     torch.set_num_threads(2)
+    vision_layout = vision_layout or VISION_CHOICES["f32"]
+    vision_q = vision_layout != VISION_CHOICES["f32"]
     ecfg, vcfg = e2e_config(cfg_name), vla_config(cfg_name)
     prompt = synthetic_prompt(vcfg)
     res = {"timings": {}}
@@ -77,7 +84,7 @@ def run(cfg_name, seed, attn_layout, ffn_layout, progress, tolerance=True):
         model_path = os.path.join(tmp, "model.dvr")
         t0 = time.perf_counter()
         export_model(cfg_name, ("e2e", "vla"), seed, model_path, SeededWeights(vcfg, seed),
-                     prompt, attn_layout, ffn_layout)
+                     prompt, attn_layout, ffn_layout, vision_layout=vision_layout)
         res["timings"]["export"] = time.perf_counter() - t0
         res["model_sha"] = file_digest(model_path)
         res["model_bytes"] = os.path.getsize(model_path)
@@ -95,6 +102,7 @@ def run(cfg_name, seed, attn_layout, ffn_layout, progress, tolerance=True):
     t0 = time.perf_counter()
     model = vla.build(vcfg, seed)
     vla.use_stored_llm_weights(model, attn_layout, ffn_layout)
+    vla.use_stored_vision_weights(model, vision_layout)
     res["timings"]["vla_build"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     out = model.run(s.images, s.ego_status, prompt)
@@ -107,7 +115,7 @@ def run(cfg_name, seed, attn_layout, ffn_layout, progress, tolerance=True):
     out["arbiter"] = vla.arbitrate(rank, e_out["choice_score"])
     res["out"], res["e2e"], res["prompt"] = out, e_out, prompt
     if tolerance:
-        handles = emulate_activation_quantisation(model)
+        handles = emulate_activation_quantisation(model, vision=vision_q)
         q_out = model.run(s.images, s.ego_status, prompt)
         for h in handles:
             h.remove()
@@ -120,11 +128,15 @@ def run(cfg_name, seed, attn_layout, ffn_layout, progress, tolerance=True):
             "rank_abs": abs(q_rank - rank),
             "arbiter_same": vla.arbitrate(q_rank, e_out["choice_score"]) == out["arbiter"],
         }
+        if vision_q:  # the float32 stages after the 8-bit CLIP linears move too
+            for name in ("clip_features", "adapter_out", "visual_tokens", "llm_input"):
+                res["act_quant"][name + "_rel_rms"] = relative_rms(q_out[name], out[name])
         progress(f"activation quantisation emulated: {res['act_quant']}")
     return res
 
 
-def write_golden(cfg_name, seed, attn_layout, ffn_layout, out_dir, res, command):
+def write_golden(cfg_name, seed, attn_layout, ffn_layout, out_dir, res, command,
+                 vision_layout=None):
     import torch
     from dvr_model.reference.vla_config import vla_config
     vcfg = vla_config(cfg_name)
@@ -142,6 +154,11 @@ def write_golden(cfg_name, seed, attn_layout, ffn_layout, out_dir, res, command)
     w.set_string(g + "scene_sha256", res["scene_sha"])
     w.set_string(g + "llm.attn_weights", attn_layout)
     w.set_string(g + "llm.ffn_weights", ffn_layout)
+    w.set_string(g + "vision.linear_weights", vision_layout or "gemm_f32_nr16")
+    # The emulated activation quantisation's effect (README "Tolerances"), for the tests.
+    for k, v in sorted((res.get("act_quant") or {}).items()):
+        if not isinstance(v, bool):
+            w.set_f64(g + "act_quant." + k, float(v))
     w.set_string(g + "contents", "full" if full else "slices")
     w.set_string(g + "navigation_command", out["command"])
     w.set_f64(g + "vla_rank_score", out["vla_rank_score"])
@@ -184,10 +201,12 @@ def write_golden(cfg_name, seed, attn_layout, ffn_layout, out_dir, res, command)
     os.makedirs(out_dir, exist_ok=True)
     w.write(os.path.join(out_dir, GOLDEN_FILE))
     with open(os.path.join(out_dir, "README.md"), "w") as f:
-        f.write(readme(cfg_name, seed, attn_layout, ffn_layout, command, res, full))
+        f.write(readme(cfg_name, seed, attn_layout, ffn_layout, command, res, full,
+                       vision_layout or "gemm_f32_nr16"))
 
 
-def readme(cfg_name, seed, attn_layout, ffn_layout, command, res, full):
+def readme(cfg_name, seed, attn_layout, ffn_layout, command, res, full,
+           vision_layout="gemm_f32_nr16"):
     import torch
     from dvr_model.reference.vla_config import vla_config
     vcfg = vla_config(cfg_name)
@@ -208,9 +227,14 @@ def readme(cfg_name, seed, attn_layout, ffn_layout, command, res, full):
         f"(torch {torch.__version__}, numpy {np.__version__}, 2 threads). The model it ran is the "
         "file",
         f"`python3 -m dvr_model export --config {cfg_name} --branches e2e,vla --seed {seed} "
-        f"--llm-weights {llm} --out model.dvr`",
+        f"--llm-weights {llm}"
+        + (" --vision-weights q8_0" if vision_layout.startswith("q8") else "")
+        + " --out model.dvr`",
         f"writes ({res['model_bytes'] / 1e6:.2f} MB, sha256 `golden.model_file_sha256`), with the "
-        f"LLM linears in `{attn_layout}` (attention) / `{ffn_layout}` (FFN).",
+        f"LLM linears in `{attn_layout}` (attention) / `{ffn_layout}` (FFN) and the CLIP "
+        f"encoder linears in `{vision_layout}`"
+        + (" (dequantised like the LLM's: `reference.vla.use_stored_vision_weights`)."
+           if vision_layout.startswith("q8") else "."),
         "",
         "**The quantised LLM runs on the weights the file stores**: every LLM linear weight is",
         "replaced by its dequantised packed form (`q · d`,",
@@ -290,6 +314,9 @@ def readme(cfg_name, seed, attn_layout, ffn_layout, command, res, full):
         lines += [
             "| quantity | emulated − golden |",
             "|---|---|",
+            *[f"| `{n}`, relative rms | {q[n + '_rel_rms']:.2e} |"
+              for n in ("clip_features", "adapter_out", "visual_tokens", "llm_input")
+              if n + "_rel_rms" in q],
             f"| `llm_hidden` (all rows), relative rms | {q['llm_hidden_rel_rms']:.2e} |",
             f"| `action_hidden`, relative rms | {q['action_hidden_rel_rms']:.2e} |",
             f"| `traj_vla`, max abs (m / rad) | {q['traj_max_abs']:.2e} |",
@@ -320,7 +347,7 @@ def readme(cfg_name, seed, attn_layout, ffn_layout, command, res, full):
 
 def main(args):
     import argparse
-    from dvr_model.export_vla import WEIGHT_CHOICES, layouts_from_args
+    from dvr_model.export_vla import VISION_CHOICES, WEIGHT_CHOICES, layouts_from_args
     p = argparse.ArgumentParser(prog="python3 -m dvr_model golden-vla",
                                 description="Run the VLA reference on the sample scene and store "
                                             "its outputs.")
@@ -328,6 +355,9 @@ def main(args):
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--llm-weights", choices=sorted(WEIGHT_CHOICES), default="q4_0")
     p.add_argument("--attn-weights", choices=sorted(WEIGHT_CHOICES))
+    p.add_argument("--vision-weights", choices=sorted(VISION_CHOICES), default="f32",
+                   help="the CLIP encoder linears (q8_0: emulate the runtime's 8-bit "
+                        "activations there too in the tolerance run)")
     p.add_argument("--no-tolerance", action="store_true",
                    help="skip the emulated activation-quantisation run")
     p.add_argument("--out", required=True, help="output folder")
@@ -339,9 +369,13 @@ def main(args):
     command = f"golden-vla --config {a.config} --seed {a.seed} --llm-weights {a.llm_weights}"
     if a.attn_weights:
         command += f" --attn-weights {a.attn_weights}"
+    if a.vision_weights != "f32":
+        command += f" --vision-weights {a.vision_weights}"
     command += f" --out {a.out}"
-    res = run(a.config, a.seed, attn, ffn, say, tolerance=not a.no_tolerance)
-    write_golden(a.config, a.seed, attn, ffn, a.out, res, command)
+    vision = VISION_CHOICES[a.vision_weights]
+    res = run(a.config, a.seed, attn, ffn, say, tolerance=not a.no_tolerance,
+              vision_layout=vision)
+    write_golden(a.config, a.seed, attn, ffn, a.out, res, command, vision)
     out = res["out"]
     say(f"wrote {os.path.join(a.out, GOLDEN_FILE)}: s^VLA {out['vla_rank_score']:.6f}, s^E2E "
         f"{res['e2e']['choice_score']:.6f}, arbiter {out['arbiter']}")

@@ -390,6 +390,29 @@ def use_stored_llm_weights(model, attn_layout, ffn_layout):
                     lin.weight.copy_(torch.from_numpy(w))
 
 
+VISION_PROJECTIONS = ("self_attn.q_proj", "self_attn.k_proj", "self_attn.v_proj",
+                      "self_attn.out_proj", "mlp.fc1", "mlp.fc2")
+
+
+def vision_linears(model):
+    """The CLIP encoder linears the runtime runs (the layers up to the features), in order."""
+    for layer in model.vision_model.encoder.layers[:model.vision_model.run_layers]:
+        for name in VISION_PROJECTIONS:
+            yield layer.get_submodule(name)
+
+
+def use_stored_vision_weights(model, layout):
+    """Replaces every CLIP encoder linear weight by what its file tensor stands for when the
+    exporter stored the vision tower's linears quantised (`--vision-weights q8_0`); a no-op for
+    gemm_f32_nr16. The biases stay float32."""
+    if not layout.startswith("q"):
+        return
+    for lin in vision_linears(model):
+        w = qlayouts.quantise_dequantise(layout, lin.weight.detach().numpy())
+        with torch.no_grad():
+            lin.weight.copy_(torch.from_numpy(w))
+
+
 @torch.no_grad()
 def score_with_e2e(e2e_model, e2e_out, traj, ego_status):
     """Scores a trajectory [8, 3] like a vocabulary entry with no offset (E2E.md planning head
