@@ -665,6 +665,11 @@ class Converter(unittest.TestCase):
             self.convert_to(inputs, "bad_shape.dvr")
 
 
+@unittest.skipUnless(
+    os.path.exists(os.path.join(__import__("dvr_model.reference.config", fromlist=["VOCAB_DIR"])
+                                .VOCAB_DIR, "trajectory_anchors_32.npy")),
+    "the committed goldens were made with the real trajectory vocabulary, absent here "
+    "(DVR_VOCAB_DIR); the C++ golden tests regenerate their reference outputs instead")
 class TinyGolden(unittest.TestCase):
     @classmethod
     def setUpClass(cls):
