@@ -23,6 +23,8 @@
 //   vla_preprocess_ms        the VLA views' resize_normalize nodes (part of preprocess_ms)
 //   clip_per_view_ms         vla_vision_ms / views (the tower runs batched over the views)
 //   pct_fp32_peak_clip       CLIP FLOPs (plan cost) / vla_vision time / measured fp32 peak
+//                            (pct_int8_peak_clip, against the int8 peak, when the encoder linears
+//                            are 8-bit: export --vision-weights q8_0)
 //   seq_len                  LLM prefill tokens L, from the plan (rows of the "vla.sequence" output)
 //   llm_layer0_ms            the nodes of vla.llm.layers.0 alone (a full layer at L tokens)
 //   llm_layer_mean_ms        mean over the layers 0 .. N-2 (the last layer's q/FFN run on the
@@ -258,6 +260,7 @@ void BM_vla_model(benchmark::State& state) {
   // What the plan holds: sequence length, views, layers, int8 ops, the qgemm kernel's level.
   int64_t seq_len = 0, llm_layers = 0;
   double int8_ops = 0, int8_ops_layer0 = 0, clip_flops = 0;
+  bool clip_int8 = false;  // the CLIP encoder linears are 8-bit (export --vision-weights q8_0)
   Level qgemm_level = p.options().level, gemm_level = p.options().level;
   bool qgemm_seen = false, gemm_seen = false;
   std::string qgemm_variant;
@@ -277,6 +280,7 @@ void BM_vla_model(benchmark::State& state) {
     }
     if (starts_with(name, "vla.vision.")) {
       clip_flops += p.nodes()[i].cost.flops;
+      clip_int8 = clip_int8 || is_qlinear(n);
       if (!gemm_seen && n.op == "linear") {
         for (const std::string& v : p.nodes()[i].variants)
           if (starts_with(v, "gemm_f32") && variant_level(v, &gemm_level)) gemm_seen = true;
@@ -331,8 +335,14 @@ void BM_vla_model(benchmark::State& state) {
   c["views"] = static_cast<double>(views);
   c["clip_per_view_ms"] = views > 0 ? vision_ms / static_cast<double>(views) : 0.0;
   if (vision_ms > 0 && fp32_peak_gflops > 0) {
+    // Operations of the tower (its linears int8 or fp32, attention and norms fp32) per second,
+    // against the peak of what its linears run on.
     c["clip_GFLOP/s"] = clip_flops / (vision_ms * 1e-3) * 1e-9;
-    c["pct_fp32_peak_clip"] = 100.0 * clip_flops / (vision_ms * 1e-3) * 1e-9 / fp32_peak_gflops;
+    if (clip_int8) {
+      c["pct_int8_peak_clip"] = 100.0 * clip_flops / (vision_ms * 1e-3) * 1e-9 / int8_peak_gops;
+    } else {
+      c["pct_fp32_peak_clip"] = 100.0 * clip_flops / (vision_ms * 1e-3) * 1e-9 / fp32_peak_gflops;
+    }
     c["fp32_peak_GFLOP/s"] = fp32_peak_gflops;
   }
   c["seq_len"] = static_cast<double>(seq_len);

@@ -10,6 +10,7 @@
 #   --weights "q4_0 q8_0"   which LLM quantisations (default both, in that order)
 #   --threads 2,1           thread counts (DVR_BENCH_VLA_THREADS)
 #   --branches all|vla      the every-cycle plan (default) or the VLA trajectory alone
+#   --vision-weights q8_0   also store the CLIP encoder linears 8-bit (files model_<w>_q8vision.dvr)
 #   --clean                 delete each model file after its benchmark run
 # Exporting one file takes about 3-5 minutes and one benchmark process (a warm-up cycle plus one
 # cycle per thread count) about 3-5 minutes on a 2-core Zen 5. A model file is deleted before the
@@ -24,12 +25,14 @@ fi
 WEIGHTS="q4_0 q8_0"
 THREADS=2,1
 BRANCHES=all
+VISION=f32
 CLEAN=0
 while [[ $# -gt 0 ]]; do
   case $1 in
     --weights) WEIGHTS=$2; shift 2 ;;
     --threads) THREADS=$2; shift 2 ;;
     --branches) BRANCHES=$2; shift 2 ;;
+    --vision-weights) VISION=$2; shift 2 ;;
     --clean) CLEAN=1; shift ;;
     *) echo "vla_full.sh: unknown option $1" >&2; exit 2 ;;
   esac
@@ -45,7 +48,7 @@ fi
 
 free_gb() { df -Pk "$OUT" | awk 'NR == 2 { printf "%d", $4 / 1048576 }'; }
 # Approximate file sizes (weights/VLA.md): E2E + VLA full.
-need_gb() { case $1 in q4_0) echo 6 ;; q8_0) echo 9 ;; *) echo 9 ;; esac; }
+need_gb() { case $1 in q4_0) echo 6 ;; q8_0) echo 9 ;; *) echo 9 ;; esac; }  # f32 CLIP
 
 echo "==== disk: $(free_gb) GB free under $OUT"
 if [[ ! -f $OUT/scene/ego.json ]]; then
@@ -56,6 +59,7 @@ fi
 RESULTS=()
 for w in $WEIGHTS; do
   MODEL=$OUT/model_$w.dvr
+  [[ $VISION == f32 ]] || MODEL=$OUT/model_${w}_${VISION}vision.dvr
   if [[ ! -f $MODEL ]]; then
     need=$(($(need_gb "$w") + 4))
     if [[ $(free_gb) -lt $need ]]; then
@@ -72,15 +76,18 @@ for w in $WEIGHTS; do
     echo "==== exporting the full-size E2E + VLA model, LLM weights $w (several minutes)"
     start=$SECONDS
     /usr/bin/python3 -m dvr_model export --config full --branches e2e,vla --seed 1 \
-      --llm-weights "$w" --quiet --out "$MODEL"
+      --llm-weights "$w" --vision-weights "$VISION" --quiet --out "$MODEL"
     echo "exported $MODEL ($(stat -c %s "$MODEL") bytes) in $((SECONDS - start)) s"
   fi
-  echo "==== runtime (bench_vla), $w, threads $THREADS, branches $BRANCHES"
+  TAG=$(basename "$MODEL" .dvr)
+  TAG=${TAG#model_}
+  echo "==== runtime (bench_vla), $TAG, threads $THREADS, branches $BRANCHES"
   DVR_BENCH_VLA_MODEL=$MODEL DVR_BENCH_VLA_SCENE=$OUT/scene DVR_BENCH_VLA_THREADS=$THREADS \
     DVR_BENCH_VLA_BRANCHES=$BRANCHES \
     "$BENCH" --benchmark_counters_tabular=true \
-    --benchmark_out="$OUT/bench_vla_$w.json" --benchmark_out_format=json | tee "$OUT/bench_vla_$w.txt"
-  RESULTS+=("$OUT/bench_vla_$w.json")
+    --benchmark_out="$OUT/bench_vla_$TAG.json" --benchmark_out_format=json \
+    | tee "$OUT/bench_vla_$TAG.txt"
+  RESULTS+=("$OUT/bench_vla_$TAG.json")
   if [[ $CLEAN == 1 ]]; then
     echo "==== deleting $MODEL"
     rm -f "$MODEL"
