@@ -212,7 +212,9 @@ std::vector<const KernelVariant*> runnable(const char* op, bool with_scalar) {
 }
 
 const bool registered = [] {
-  for (int64_t n : {int64_t{4096}, int64_t{1} << 20}) {
+  // In L1 (4096), in L3 (2^20: 8 MB read + written) and streaming from memory (2^24: 128 MB, the
+  // order of the model's activation tensors, e.g. the 1093 x 11008 SwiGLU input).
+  for (int64_t n : {int64_t{4096}, int64_t{1} << 20, int64_t{1} << 24}) {
     const std::string len = "/n:" + std::to_string(n);
 #if defined(__x86_64__)
     benchmark::RegisterBenchmark(("BM_fma_loop_avx2" + len).c_str(), BM_fma_loop, false, n);
