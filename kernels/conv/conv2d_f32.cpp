@@ -2,6 +2,8 @@
 #include <algorithm>
 
 #include "kernels/conv/conv2d_f32_gemm.h"
+#include "kernels/core/error.h"
+#include "kernels/gemm/gemm_pack_simd.h"
 
 namespace dvr {
 
@@ -9,6 +11,10 @@ namespace {
 
 // Rows of the im2col matrix: output pixel p = (b, oy, ox), column k = (ky*KW + kx)*Cig + c; taps
 // outside the input are +0.
+constexpr int64_t kZeroFloats = 2048;
+alignas(64) const float kZeros[kZeroFloats] = {};
+
+
 class Im2colRows final : public GemmF32RowSource {
  public:
   Im2colRows(const Conv2dF32Args& a, int64_t group)
@@ -18,29 +24,60 @@ class Im2colRows final : public GemmF32RowSource {
         cig_(a.C_in / a.groups),
         c0_(group * cig_) {}
 
+  // Tap by tap: the rows' source pixels for the tap (nullptr where it falls in the padding),
+  // then the tap's channel run with the rows innermost, so that the packed block is written in
+  // order (the k-major micro-panel layout of gemm_f32_blocked.h).
   void pack(int64_t row0, int rows, int64_t k0, int64_t kc, float* dst) const override {
+    constexpr int kMaxRows = 64;
+    int64_t iy0[kMaxRows], ix0[kMaxRows], base[kMaxRows];
+    const float* src[kMaxRows];
+    if (rows > kMaxRows) throw Error("conv2d_f32: im2col pack of more than 64 rows");
     for (int i = 0; i < rows; ++i) {
       const int64_t p = row0 + i;
       const int64_t b = p / (oh_ * ow_);
       const int64_t oy = p / ow_ % oh_;
       const int64_t ox = p % ow_;
-      const int64_t iy0 = oy * a_.stride_h - a_.pad_h;
-      const int64_t ix0 = ox * a_.stride_w - a_.pad_w;
-      int64_t tap = k0 / cig_, c = k0 % cig_;
-      for (int64_t k = 0; k < kc;) {
-        const int64_t run = std::min(cig_ - c, kc - k);
-        const int64_t iy = iy0 + tap / a_.KW, ix = ix0 + tap % a_.KW;
-        float* d = dst + k * rows + i;
-        if (iy >= 0 && iy < a_.H && ix >= 0 && ix < a_.W) {
-          const float* src = a_.input + ((b * a_.H + iy) * a_.W + ix) * a_.C_in + c0_ + c;
-          for (int64_t j = 0; j < run; ++j) d[j * rows] = src[j];
-        } else {
-          for (int64_t j = 0; j < run; ++j) d[j * rows] = 0.0f;
-        }
-        k += run;
-        c = 0;
-        ++tap;
+      iy0[i] = oy * a_.stride_h - a_.pad_h;
+      ix0[i] = ox * a_.stride_w - a_.pad_w;
+      base[i] = b * a_.H;
+    }
+    int64_t tap = k0 / cig_, c = k0 % cig_;
+    for (int64_t k = 0; k < kc;) {
+      const int64_t run = std::min(cig_ - c, kc - k);
+      const int64_t ty = tap / a_.KW, tx = tap % a_.KW;
+      // Taps in the padding read zeros (a static block when the run fits in it).
+      const bool zeros_fit = run <= kZeroFloats;
+      bool any_pad = false;
+      for (int i = 0; i < rows; ++i) {
+        const int64_t iy = iy0[i] + ty, ix = ix0[i] + tx;
+        const bool inside = iy >= 0 && iy < a_.H && ix >= 0 && ix < a_.W;
+        any_pad = any_pad || !inside;
+        src[i] = inside ? a_.input + ((base[i] + iy) * a_.W + ix) * a_.C_in + c0_ + c
+                        : (zeros_fit ? kZeros : nullptr);
       }
+      float* d = dst + k * rows;
+      if (!any_pad || zeros_fit) {
+        int64_t j = 0;
+#if defined(__AVX2__)
+        // 8 channels x 8 rows at a time through a register transpose.
+        const float* padded[kMaxRows + 8];
+        for (int i = 0; i < rows; ++i) padded[i] = src[i];
+        for (int i = rows; i < rows + 8; ++i) padded[i] = kZeros;
+        if (run <= kZeroFloats) {
+          for (; j + 8 <= run; j += 8)
+            for (int i0 = 0; i0 < rows; i0 += 8)
+              transpose8x8(padded + i0, j, d + j * rows + i0, rows, std::min(8, rows - i0));
+        }
+#endif
+        for (float* dj = d + j * rows; j < run; ++j, dj += rows)
+          for (int i = 0; i < rows; ++i) dj[i] = src[i][j];
+      } else {
+        for (int64_t j = 0; j < run; ++j, d += rows)
+          for (int i = 0; i < rows; ++i) d[i] = src[i] ? src[i][j] : 0.0f;
+      }
+      k += run;
+      c = 0;
+      ++tap;
     }
   }
 

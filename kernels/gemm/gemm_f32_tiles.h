@@ -10,11 +10,13 @@
 //   kMaxPanels   widest tile used anywhere
 //   tail_panels(r)  width of the tile for the r < kMR leftover rows of a block
 //   tile<R, P>(const GemmTileArgs&)  one R x 16P output tile over one K block
+#include <algorithm>
 #include <array>
 #include <cstdint>
 #include <utility>
 
 #include "kernels/gemm/gemm_f32_blocked.h"
+#include "kernels/gemm/gemm_pack_simd.h"
 
 namespace dvr {
 
@@ -205,7 +207,16 @@ class GemmMatrixRows final : public GemmF32RowSource {
   template <int R>
   void pack_rows(int64_t row0, int64_t k0, int64_t kc, float* dst) const {
     const float* src = a_ + row0 * lda_ + k0;
-    for (int64_t k = 0; k < kc; ++k) {
+    int64_t k = 0;
+#if defined(__AVX2__)
+    // 8 x 8 register transposes; the rows past R of the last group re-read row 0 (not stored).
+    const float* rows[R + 8];
+    for (int i = 0; i < R + 8; ++i) rows[i] = src + (i < R ? i : 0) * lda_;
+    for (; k + 8 <= kc; k += 8)
+      for (int i0 = 0; i0 < R; i0 += 8)
+        transpose8x8(rows + i0, k, dst + k * R + i0, R, std::min(8, R - i0));
+#endif
+    for (; k < kc; ++k) {
       for (int i = 0; i < R; ++i) dst[k * R + i] = src[i * lda_ + k];
     }
   }
