@@ -58,15 +58,16 @@ class Im2colRows final : public GemmF32RowSource {
       float* d = dst + k * rows;
       if (!any_pad || zeros_fit) {
         int64_t j = 0;
-#if defined(__AVX2__)
-        // 8 channels x 8 rows at a time through a register transpose.
-        const float* padded[kMaxRows + 8];
+#if defined(DVR_PACK_TRANSPOSE)
+        // kPackBlock channels x kPackBlock rows at a time through a register transpose.
+        const float* padded[kMaxRows + kPackBlock];
         for (int i = 0; i < rows; ++i) padded[i] = src[i];
-        for (int i = rows; i < rows + 8; ++i) padded[i] = kZeros;
+        for (int i = rows; i < rows + kPackBlock; ++i) padded[i] = kZeros;
         if (run <= kZeroFloats) {
-          for (; j + 8 <= run; j += 8)
-            for (int i0 = 0; i0 < rows; i0 += 8)
-              transpose8x8(padded + i0, j, d + j * rows + i0, rows, std::min(8, rows - i0));
+          for (; j + kPackBlock <= run; j += kPackBlock)
+            for (int i0 = 0; i0 < rows; i0 += kPackBlock)
+              transpose_block(padded + i0, j, d + j * rows + i0, rows,
+                              std::min(kPackBlock, rows - i0));
         }
 #endif
         for (float* dj = d + j * rows; j < run; ++j, dj += rows)

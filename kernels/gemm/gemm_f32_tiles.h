@@ -208,13 +208,13 @@ class GemmMatrixRows final : public GemmF32RowSource {
   void pack_rows(int64_t row0, int64_t k0, int64_t kc, float* dst) const {
     const float* src = a_ + row0 * lda_ + k0;
     int64_t k = 0;
-#if defined(__AVX2__)
-    // 8 x 8 register transposes; the rows past R of the last group re-read row 0 (not stored).
-    const float* rows[R + 8];
-    for (int i = 0; i < R + 8; ++i) rows[i] = src + (i < R ? i : 0) * lda_;
-    for (; k + 8 <= kc; k += 8)
-      for (int i0 = 0; i0 < R; i0 += 8)
-        transpose8x8(rows + i0, k, dst + k * R + i0, R, std::min(8, R - i0));
+#if defined(DVR_PACK_TRANSPOSE)
+    // Register transposes; the rows past R of the last group re-read row 0 (not stored).
+    const float* rows[R + kPackBlock];
+    for (int i = 0; i < R + kPackBlock; ++i) rows[i] = src + (i < R ? i : 0) * lda_;
+    for (; k + kPackBlock <= kc; k += kPackBlock)
+      for (int i0 = 0; i0 < R; i0 += kPackBlock)
+        transpose_block(rows + i0, k, dst + k * R + i0, R, std::min(kPackBlock, R - i0));
 #endif
     for (; k < kc; ++k) {
       for (int i = 0; i < R; ++i) dst[k * R + i] = src[i * lda_ + k];
