@@ -107,20 +107,6 @@ Data& data_for(const Shape& s, QWeightType t) {
   return *d;
 }
 
-Peak int8_peak(Level level) {
-  switch (level) {
-    case Level::avx2_vnni:
-      return Peak::int8_avx_vnni;
-    case Level::avx512:
-      return Peak::int8_avx512_vnni;
-    case Level::neon_dotprod:
-    case Level::neon_i8mm:
-      return Peak::int8_neon_sdot;
-    default:
-      return Peak::int8_avx2_maddubs;
-  }
-}
-
 void set_qgemm_counters(benchmark::State& state, const Shape& s, double weight_bytes, Peak peak,
                         int threads) {
   set_rate_counters(state, 2.0 * s.M * s.K * s.N, "GOP/s", peak, threads);
@@ -130,7 +116,7 @@ void set_qgemm_counters(benchmark::State& state, const Shape& s, double weight_b
 void BM_qgemm(benchmark::State& state, const KernelVariant* kv, QWeightType t, Shape s,
               int threads) {
   Data& d = data_for(s, t);
-  const Peak peak = int8_peak(kv->level);
+  const Peak peak = int8_peak_of(kv->level);
   measured_peak(peak, threads);
   if (s.M == 1) measured_peak(Peak::mem_bandwidth, threads);
   QGemmArgs a;

@@ -168,6 +168,20 @@ const char* peak_unit(Peak p) {
 
 bool peak_available(Peak p) { return p == Peak::mem_bandwidth || compute_probe(p) != nullptr; }
 
+Peak int8_peak_of(Level level) {
+  switch (level) {
+    case Level::avx2_vnni:
+      return Peak::int8_avx_vnni;
+    case Level::avx512:
+      return Peak::int8_avx512_vnni;
+    case Level::neon_dotprod:
+    case Level::neon_i8mm:
+      return Peak::int8_neon_sdot;
+    default:
+      return Peak::int8_avx2_maddubs;
+  }
+}
+
 double measured_peak(Peak p, int threads) {
   static std::mutex mu;
   static std::map<std::pair<int, int>, double> cache;

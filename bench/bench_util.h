@@ -13,6 +13,7 @@
 
 #include <functional>
 
+#include "kernels/core/level.h"
 #include "kernels/core/slice.h"
 
 namespace dvr::bench {
@@ -40,6 +41,8 @@ bool peak_available(Peak p);
 // Measured peak for `threads` threads; probed on first use and cached for the process. 0 when the
 // probe is not available here.
 double measured_peak(Peak p, int threads);
+// The int8 dot-product peak of the instructions a quantised kernel of `level` uses.
+Peak int8_peak_of(dvr::Level level);
 
 // Runs fn(ThreadSlice) on `threads` OpenMP threads (one parallel region).
 void run_parallel(int threads, const std::function<void(dvr::ThreadSlice)>& fn);

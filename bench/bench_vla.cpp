@@ -141,20 +141,6 @@ double current_rss_bytes() {
                   : 0.0;
 }
 
-Peak int8_peak_of(Level level) {
-  switch (level) {
-    case Level::avx2_vnni:
-      return Peak::int8_avx_vnni;
-    case Level::avx512:
-      return Peak::int8_avx512_vnni;
-    case Level::neon_dotprod:
-    case Level::neon_i8mm:
-      return Peak::int8_neon_sdot;
-    default:
-      return Peak::int8_avx2_maddubs;
-  }
-}
-
 Peak fp32_peak_of(Level level) {
   switch (level) {
     case Level::avx512:
