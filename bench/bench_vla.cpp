@@ -366,6 +366,7 @@ void BM_vla_model(benchmark::State& state) {
   bytes("arena_lower_bound_B", static_cast<double>(p.arena_lower_bound()));
   // K/V tensors of every layer summed (only one layer's are live at a time; the arena reuses them).
   bytes("kv_all_layers_B", static_cast<double>(p.category_bytes("kv")));
+  bytes("kv_peak_live_B", static_cast<double>(p.category_peak_bytes("kv")));
   bytes("constants_B", static_cast<double>(p.constant_bytes()));
   bytes("weights_mapped_B", static_cast<double>(p.weight_bytes()));
   bytes("file_B", static_cast<double>(s->model().file_size()));

@@ -197,6 +197,43 @@ uint64_t Plan::category_bytes(const std::string& category) const {
   return b;
 }
 
+uint64_t Plan::category_peak_bytes(const std::string& category) const {
+  // Buffers: a tensor and those reusing its buffer in place form one group, which counts for the
+  // category when any member is of it, over the members' joint lifetime.
+  struct Group {
+    uint64_t bytes = 0;
+    int first = -1, last = -1;
+    bool counts = false;
+  };
+  std::vector<Group> groups(tensors_.size());
+  for (size_t t = 0; t < tensors_.size(); ++t) {
+    const PlannedTensor& pt = tensors_[t];
+    if (pt.offset < 0 || pt.first_step < 0) continue;
+    size_t root = t;
+    for (int hops = 0; tensors_[root].shares_with >= 0 && hops < static_cast<int>(tensors_.size());
+         ++hops)
+      root = static_cast<size_t>(tensors_[root].shares_with);
+    Group& gr = groups[root];
+    gr.bytes = std::max(gr.bytes, graph_.tensors()[t].nbytes);
+    gr.first = gr.first < 0 ? pt.first_step : std::min(gr.first, pt.first_step);
+    gr.last = std::max(gr.last, pt.last_step);
+    gr.counts = gr.counts || graph_.tensors()[t].category == category;
+  }
+  // +bytes at the first step, -bytes after the last: the running sum is what is alive.
+  std::vector<int64_t> delta(nodes_.size() + 1, 0);
+  for (const Group& gr : groups) {
+    if (!gr.counts || gr.first < 0) continue;
+    delta[static_cast<size_t>(gr.first)] += static_cast<int64_t>(gr.bytes);
+    delta[static_cast<size_t>(gr.last) + 1] -= static_cast<int64_t>(gr.bytes);
+  }
+  int64_t live = 0, peak = 0;
+  for (int64_t d : delta) {
+    live += d;
+    peak = std::max(peak, live);
+  }
+  return static_cast<uint64_t>(peak);
+}
+
 uint64_t Plan::budget_need() const {
   return arena_bytes_ + constant_bytes_ + (options_.budget_includes_weights ? weight_bytes_ : 0);
 }
@@ -226,10 +263,16 @@ std::string Plan::table() const {
                   static_cast<long long>(tensors_[static_cast<size_t>(o)].offset), variants.c_str());
     out += line;
   }
+  const uint64_t kv_total = category_bytes("kv");
+  const std::string kv_line =
+      kv_total ? "K/V (in the arena) " + format_bytes(category_peak_bytes("kv")) +
+                     " alive at most, " + format_bytes(kv_total) + " over all layers\n"
+               : std::string();
   std::snprintf(line, sizeof line,
                 "nodes %zu | %.3f GFLOP | level %s | profile %s | threads %d\n"
                 "arena %s (%llu B), lower bound %s (%llu B), ratio %.3f, strategy %s\n"
-                "weights mapped %s | compile-time constants %s | budget need %s%s\n",
+                "weights mapped %s | compile-time constants %s | budget need %s%s\n"
+                "%s",
                 nodes_.size(), total_flops() / 1e9, level_name(options_.level),
                 profile_name(options_.profile), options_.threads, format_bytes(arena_bytes_).c_str(),
                 static_cast<unsigned long long>(arena_bytes_), format_bytes(lower_bound_).c_str(),
@@ -237,7 +280,8 @@ std::string Plan::table() const {
                 lower_bound_ ? static_cast<double>(arena_bytes_) / static_cast<double>(lower_bound_) : 1.0,
                 strategy_.c_str(), format_bytes(weight_bytes_).c_str(),
                 format_bytes(constant_bytes_).c_str(), format_bytes(budget_need()).c_str(),
-                options_.budget_bytes ? (" of " + format_bytes(options_.budget_bytes)).c_str() : "");
+                options_.budget_bytes ? (" of " + format_bytes(options_.budget_bytes)).c_str() : "",
+                kv_line.c_str());
   out += line;
   return out;
 }
@@ -256,6 +300,8 @@ std::string Plan::json() const {
   j.key("budget_bytes").value(options_.budget_bytes);
   j.key("budget_includes_weights").value(options_.budget_includes_weights);
   j.key("budget_need_bytes").value(budget_need());
+  j.key("kv_bytes").value(category_bytes("kv"));
+  j.key("kv_peak_bytes").value(category_peak_bytes("kv"));
   j.key("total_flops").value(total_flops());
   j.key("nodes").begin_array();
   for (size_t s = 0; s < nodes_.size(); ++s) {

@@ -52,6 +52,10 @@ class Plan {
   uint64_t constant_bytes() const { return constant_bytes_; }
   // Total bytes of tensors of a budget category ("kv", "activation", ...), not deduplicated.
   uint64_t category_bytes(const std::string& category) const;
+  // The most bytes of that category's arena tensors alive at one step (a tensor reusing another's
+  // buffer in place counted once): e.g. the K/V of one LLM layer, where category_bytes("kv")
+  // counts every layer's.
+  uint64_t category_peak_bytes(const std::string& category) const;
   // Bytes counted against the budget.
   uint64_t budget_need() const;
   double total_flops() const;

@@ -129,6 +129,9 @@ TEST(VlaPlan, ReportsTheKeysAndValuesUnderTheirOwnBudgetCategory) {
                      m.get_int("diffvla_pp.vla.llm.heads");
   const int64_t L = p.graph().tensor(p.graph().find_tensor("vla.sequence")).shape[0];
   EXPECT_EQ(p.category_bytes("kv"), static_cast<uint64_t>(layers * L * kv * 4));
+  // One layer's keys and values are alive at a time (each layer's attention reads its own).
+  EXPECT_EQ(p.category_peak_bytes("kv"), static_cast<uint64_t>(L * kv * 4));
+  EXPECT_EQ(p.category_peak_bytes("no such category"), 0u);
 }
 
 // The arbiter of the every-cycle plan against the scores it compares.
