@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstring>
 
+#include "kernels/arbiter/arbiter.h"
 #include "kernels/core/error.h"
 #include "kernels/math/sincos_f64.h"
 
@@ -261,8 +262,9 @@ PlanningResult Planner::read_result() const {
     read_vla_outcome(*cycle_, &r);
   r.vla.rate = vla_rate_name(rate_);
   if (rate_ == VlaRate::asynchronous) {
-    static const char* const kCommands[4] = {"left", "straight", "right", "unknown"};
-    r.vla.command = used_command_ >= 0 && used_command_ < 4 ? kCommands[used_command_] : "";
+    r.vla.command = used_command_ >= 0 && used_command_ < kNavigationCommands
+                        ? kNavigationCommandNames[used_command_]
+                        : "";
   }
   if (rate_ == VlaRate::asynchronous && r.vla.scored) {
     r.vla.trajectory.clear();

@@ -7,6 +7,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "kernels/arbiter/arbiter.h"
 #include "kernels/core/error.h"
 #include "runtime/json_value.h"
 #include "runtime/session.h"
@@ -108,13 +109,12 @@ std::array<float, 32> parse_ego_status(const std::string& text, const std::strin
     throw Error(source + ": history must have exactly 3 frames, not " + std::to_string(history.size()));
   for (const JsonValue& h : history) frames.push_back(&h);
   std::array<float, 32> ego{};
-  static const char* kCommands[4] = {"left", "straight", "right", "unknown"};
   for (size_t f = 0; f < 4; ++f) {
     const std::string what = source + (f == 0 ? ": current" : ": history[" + std::to_string(f - 1) + "]");
     const std::string& cmd = frames[f]->at("command", what).str(what + " command");
     int ci = -1;
-    for (int i = 0; i < 4; ++i)
-      if (cmd == kCommands[i]) ci = i;
+    for (int i = 0; i < kNavigationCommands; ++i)
+      if (cmd == kNavigationCommandNames[i]) ci = i;
     if (ci < 0) throw Error(what + ": unknown command '" + cmd + "' (left, straight, right or unknown)");
     if (f == 0 && command) *command = cmd;
     const std::vector<double> v = frames[f]->at("velocity", what).numbers(2, what + " velocity");

@@ -11,8 +11,6 @@ namespace dvr {
 
 namespace {
 
-const char* const kCommands[4] = {"left", "straight", "right", "unknown"};
-
 bool has_output(const Session& s, const char* name) {
   const int t = s.plan().graph().find_tensor(name);
   return t >= 0 && s.plan().graph().tensor(t).role == TensorRole::output;
@@ -56,7 +54,7 @@ std::string arbiter_text(ArbiterReason reason, float vla, float e2e) {
 void read_vla_outcome(const Session& s, PlanningResult* r) {
   if (has_output(s, "vla.command")) {
     const int32_t c = *static_cast<const int32_t*>(s.output("vla.command").data);
-    r->vla.command = kCommands[std::clamp(c, 0, 3)];
+    r->vla.command = kNavigationCommandNames[std::clamp(c, 0, kNavigationCommands - 1)];
   }
   if (has_output(s, "vla.trajectory")) {
     const TensorRef t = s.output("vla.trajectory");

@@ -17,6 +17,15 @@ int add_checked_weight(Graph& g, const ModelFile& model, const std::string& name
   return g.add_weight(info);
 }
 
+std::vector<float> packed_rows(const float* packed, int64_t K, int64_t N, int64_t k0, int64_t k1) {
+  const int64_t panels = (N + kGemmNR - 1) / kGemmNR, rows = k1 - k0;
+  std::vector<float> out(static_cast<size_t>(gemm_f32_packed_size(rows, N)));
+  for (int64_t p = 0; p < panels; ++p)
+    std::memcpy(out.data() + p * rows * kGemmNR, packed + (p * K + k0) * kGemmNR,
+                static_cast<size_t>(rows * kGemmNR) * sizeof(float));
+  return out;
+}
+
 Graph build_graph(const ModelFile& model, const BuildOptions& options) {
   const std::string& kind = model.get_string("diffvla_pp.graph");
   if (kind == "mlp") return build_mlp(model);

@@ -2,8 +2,10 @@
 // Graph builders: assemble the graph a model file describes from its hyper-parameters
 // (`diffvla_pp.*` metadata). Every shape comes from the file; a file whose tensors disagree with its
 // hyper-parameters is rejected with a message naming the tensor.
+#include <cstring>
 #include <optional>
 #include <utility>
+#include <vector>
 
 #include "graph/calibration.h"
 #include "graph/ir.h"
@@ -72,5 +74,16 @@ Graph build_mlp(const ModelFile& model);
 // Adds a weight tensor after checking it against the shape the hyper-parameters imply.
 int add_checked_weight(Graph& g, const ModelFile& model, const std::string& name, DType dtype,
                        const std::vector<int64_t>& shape, const std::string& layout = "row_major");
+
+// The bytes of `v`, for Graph::add_constant.
+template <class T>
+std::vector<unsigned char> as_bytes(const std::vector<T>& v) {
+  std::vector<unsigned char> b(v.size() * sizeof(T));
+  if (!v.empty()) std::memcpy(b.data(), v.data(), b.size());
+  return b;
+}
+
+// Rows [k0, k1) of a packed K x N GEMM operand (gemm_f32_nr16), packed again.
+std::vector<float> packed_rows(const float* packed, int64_t K, int64_t N, int64_t k0, int64_t k1);
 
 }  // namespace dvr

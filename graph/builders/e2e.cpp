@@ -172,23 +172,6 @@ std::string lower(std::string s) {
   return s;
 }
 
-template <class T>
-std::vector<unsigned char> as_bytes(const std::vector<T>& v) {
-  std::vector<unsigned char> b(v.size() * sizeof(T));
-  if (!v.empty()) std::memcpy(b.data(), v.data(), b.size());
-  return b;
-}
-
-// Rows [k0, k1) of a packed K x N GEMM operand (gemm_f32_nr16), packed again.
-std::vector<float> packed_rows(const float* packed, int64_t K, int64_t N, int64_t k0, int64_t k1) {
-  const int64_t panels = (N + kGemmNR - 1) / kGemmNR, rows = k1 - k0;
-  std::vector<float> out(static_cast<size_t>(gemm_f32_packed_size(rows, N)));
-  for (int64_t p = 0; p < panels; ++p)
-    std::memcpy(out.data() + p * rows * kGemmNR, packed + (p * K + k0) * kGemmNR,
-                static_cast<size_t>(rows * kGemmNR) * sizeof(float));
-  return out;
-}
-
 class E2eBuilder {
  public:
   E2eBuilder(const ModelFile& m, const Hyper& h, const Calibration& cal,

@@ -35,6 +35,7 @@
 
 #include "graph/builders/builder.h"
 #include "graph/ops.h"
+#include "kernels/arbiter/arbiter.h"
 #include "kernels/core/error.h"
 #include "kernels/elementwise/rope.h"
 #include "kernels/gemm/gemm_f32.h"
@@ -45,8 +46,7 @@ namespace dvr {
 namespace {
 
 constexpr int64_t kPoses = 8;
-constexpr int64_t kCommands = 4;
-const char* const kCommandNames[kCommands] = {"left", "straight", "right", "unknown"};
+constexpr int64_t kCommands = kNavigationCommands;
 constexpr int64_t kMaxDim = int64_t{1} << 20;
 
 struct VlaHyper {
@@ -152,15 +152,8 @@ VlaHyper read_vla_hyper(const ModelFile& m) {
   h.prefix = ids("prompt.prefix_ids");
   for (const std::string& cam : h.cameras) h.view_tags[cam] = ids("prompt.view_tag_ids." + cam);
   for (int64_t c = 0; c < kCommands; ++c)
-    h.commands[c] = ids(std::string("prompt.command_ids.") + kCommandNames[c]);
+    h.commands[c] = ids(std::string("prompt.command_ids.") + kNavigationCommandNames[c]);
   return h;
-}
-
-template <class T>
-std::vector<unsigned char> as_bytes(const std::vector<T>& v) {
-  std::vector<unsigned char> b(v.size() * sizeof(T));
-  if (!v.empty()) std::memcpy(b.data(), v.data(), b.size());
-  return b;
 }
 
 // Appends every tensor and node of `src` to `dst` (inputs and weights of the same name are shared,
@@ -524,16 +517,6 @@ int VlaBuilder::trajectory() {
   const int traj = reshape(poses, "vla.waypoint.trajectory", {kPoses, 3});
   g_.mark_output(traj, "vla.trajectory");
   return traj;
-}
-
-// Rows [k0, k1) of a packed K x N GEMM operand (gemm_f32_nr16), packed again.
-std::vector<float> packed_rows(const float* packed, int64_t K, int64_t N, int64_t k0, int64_t k1) {
-  const int64_t panels = (N + kGemmNR - 1) / kGemmNR, rows = k1 - k0;
-  std::vector<float> out(static_cast<size_t>(gemm_f32_packed_size(rows, N)));
-  for (int64_t p = 0; p < panels; ++p)
-    std::memcpy(out.data() + p * rows * kGemmNR, packed + (p * K + k0) * kGemmNR,
-                static_cast<size_t>(rows * kGemmNR) * sizeof(float));
-  return out;
 }
 
 void VlaBuilder::score_and_arbitrate(int traj, int available) {

@@ -27,6 +27,12 @@ enum class ArbiterReason : int32_t {
 
 const char* arbiter_reason_name(ArbiterReason r);
 
+// The navigation commands in navigation_command's numbering (the order of the ego status one-hot,
+// docs/SCENE_FORMAT.md), as scene files and prompts name them.
+constexpr int kNavigationCommands = 4;
+inline constexpr const char* kNavigationCommandNames[kNavigationCommands] = {"left", "straight",
+                                                                             "right", "unknown"};
+
 struct NavigationCommandArgs {
   const float* ego_status = nullptr;  // at least 4 values: the current frame's one-hot command
   int32_t* command = nullptr;         // [1]

@@ -196,11 +196,10 @@ TEST_F(VlaGolden, EveryStageTheScoresAndTheArbiterMatchTheReference) {
   const int64_t D = m.get_int("diffvla_pp.vla.llm.dim");
 
   // The command and the sequence the reference built.
-  static const char* kCommands[] = {"left", "straight", "right", "unknown"};
   const int32_t command = *static_cast<const int32_t*>(s->output("vla.command").data);
   ASSERT_GE(command, 0);
-  ASSERT_LT(command, 4);
-  EXPECT_EQ(kCommands[command], golden_->get_string("golden.navigation_command"));
+  ASSERT_LT(command, kNavigationCommands);
+  EXPECT_EQ(kNavigationCommandNames[command], golden_->get_string("golden.navigation_command"));
   const TensorRef llm_input = s->output("vla.llm_input");
   ASSERT_EQ(static_cast<uint64_t>(llm_input.desc->shape[0]) * 4,
             golden_->tensor("sequence.kind").nbytes);
