@@ -7,6 +7,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
+#include <functional>
 #include <string>
 #include <thread>
 #include <vector>
@@ -35,6 +36,11 @@ const char* kUsage =
     "      [--scene DIR] [--scene-mask]  the scene to plan from (DiffVLA++ models); use its drivable mask\n"
     "      [--repeat N] [--json OUT]     runs to time after a warm-up; write the result as JSON\n"
     "      [--viz OUT.png]               BEV with the candidates and the camera view with the trajectory\n"
+    "      [--vla MODE]                  VLA branch: every (default when the file has it), async or off\n"
+    "      [--vla-every N]               async: start a VLA pass at most every N cycles (default 4)\n"
+    "      [--vla-threads N]             async: threads of the VLA pass (default half of --threads)\n"
+    "      [--staleness MS]              async: ignore VLA results older than MS (default 2000)\n"
+    "      [--cycle-ms MS]               async: pace the --repeat cycles MS apart (default 100)\n"
     "  gen --config NAME --out FILE      write a synthetic model file (--seed N; --list shows configs)\n"
     "  cpu                               CPU features and the ISA levels this machine can run\n"
     "\n"
@@ -173,20 +179,33 @@ void fill_sample_inputs(Session& s) {
   }
 }
 
-// Runs the plan `repeat` times after one warm-up run; returns the median cycle time and fills the
-// mean per-node times.
-double timed_runs(Session& s, int repeat, std::vector<double>* node_mean_ms, double* min_ms) {
-  s.run();  // warm-up
+// Runs `cycle(c)` for c = 0 .. repeat-1 (after one untimed cycle(-1) when `warm_up`), each one run
+// of the session `s`; returns the median of s's cycle times and fills the minimum and the mean
+// per-node times.
+double timed_runs(const Session& s, int repeat, bool warm_up, const std::function<void(int)>& cycle,
+                  std::vector<double>* node_mean_ms, double* min_ms) {
+  if (warm_up) cycle(-1);
   std::vector<double> total_ms;
   node_mean_ms->assign(s.plan().nodes().size(), 0.0);
   for (int r = 0; r < repeat; ++r) {
-    s.run();
+    cycle(r);
     total_ms.push_back(s.last_run_ms());
     for (size_t i = 0; i < node_mean_ms->size(); ++i) (*node_mean_ms)[i] += s.node_ms()[i] / repeat;
   }
   std::sort(total_ms.begin(), total_ms.end());
   *min_ms = total_ms.front();
   return total_ms[total_ms.size() / 2];
+}
+
+// --NAME as milliseconds >= 0, or `def` when absent.
+double option_ms(const Args& a, const std::string& name, double def) {
+  if (!a.has(name)) return def;
+  const std::string& text = a.get(name);
+  char* end = nullptr;
+  const double v = std::strtod(text.c_str(), &end);
+  if (end == text.c_str() || *end || !(v >= 0))
+    throw UsageError{"--" + name + " expects milliseconds >= 0, got '" + text + "'"};
+  return v;
 }
 
 void print_plan_summary(const Session& s, const SessionOptions& so, const std::string& model) {
@@ -226,12 +245,7 @@ PlannerOptions planner_options(const Args& a, const SessionOptions& so) {
   if (po.vla_every < 1) throw UsageError{"--vla-every must be at least 1"};
   po.vla_threads = a.get_int("vla-threads", 0);
   if (a.has("vla-threads") && po.vla_threads < 1) throw UsageError{"--vla-threads must be at least 1"};
-  if (a.has("staleness")) {
-    char* end = nullptr;
-    po.staleness_ms = std::strtod(a.get("staleness").c_str(), &end);
-    if (end == a.get("staleness").c_str() || *end || !(po.staleness_ms >= 0))
-      throw UsageError{"--staleness expects milliseconds >= 0, got '" + a.get("staleness") + "'"};
-  }
+  po.staleness_ms = option_ms(a, "staleness", po.staleness_ms);
   const bool async_only = a.has("vla-every") || a.has("vla-threads") || a.has("staleness") || a.has("cycle-ms");
   if (async_only && po.vla != VlaRate::asynchronous)
     throw UsageError{"--vla-every, --vla-threads, --staleness and --cycle-ms need --vla async"};
@@ -310,41 +324,18 @@ int run_scene(const Args& a, SessionOptions so, int repeat) {
               scene.command.c_str(), a.has("scene-mask") ? ", drivable mask from the scene" : "");
 
   bind_scene(s, scene);
-  std::vector<double> node_ms;
-  double min_ms = 0, median = 0;
   // The scene is one frame: the ego pose is the same every cycle.
   CycleInfo info;
-  if (!async) {
-    std::vector<double> total_ms;
-    node_ms.assign(s.plan().nodes().size(), 0.0);
-    planner->run_cycle(info);  // warm-up
-    for (int r = 0; r < repeat; ++r) {
-      planner->run_cycle(info);
-      total_ms.push_back(s.last_run_ms());
-      for (size_t i = 0; i < node_ms.size(); ++i) node_ms[i] += s.node_ms()[i] / repeat;
-    }
-    std::sort(total_ms.begin(), total_ms.end());
-    min_ms = total_ms.front();
-    median = total_ms[total_ms.size() / 2];
-  } else {
+  std::function<void(int)> cycle = [&](int) { planner->run_cycle(info); };
+  if (async) {
     // Real time: cycles start --cycle-ms apart while the VLA passes run beside them.
-    double cycle_ms = 100;
-    if (a.has("cycle-ms")) {
-      char* end = nullptr;
-      cycle_ms = std::strtod(a.get("cycle-ms").c_str(), &end);
-      if (end == a.get("cycle-ms").c_str() || *end || !(cycle_ms >= 0))
-        throw UsageError{"--cycle-ms expects milliseconds >= 0, got '" + a.get("cycle-ms") + "'"};
-    }
+    const double cycle_ms = option_ms(a, "cycle-ms", 100);
     std::printf("\n%6s %10s %10s  %-6s %s\n", "cycle", "time ms", "cycle ms", "source", "VLA result used");
     const auto t0 = std::chrono::steady_clock::now();
-    std::vector<double> total_ms;
-    node_ms.assign(s.plan().nodes().size(), 0.0);
-    for (int c = 0; c < repeat; ++c) {
+    cycle = [&, t0, cycle_ms](int c) {
       std::this_thread::sleep_until(t0 + std::chrono::duration<double, std::milli>(c * cycle_ms));
       info.time_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
       planner->run_cycle(info);
-      total_ms.push_back(s.last_run_ms());
-      for (size_t i = 0; i < node_ms.size(); ++i) node_ms[i] += s.node_ms()[i] / repeat;
       const VlaUsage& u = planner->last_vla_usage();
       const PlanningResult cr = planner->read_result();
       char used[160];
@@ -355,11 +346,11 @@ int run_scene(const Args& a, SessionOptions so, int repeat) {
         std::snprintf(used, sizeof used, "%s", u.stale ? "stale: ignored" : "none yet");
       std::printf("%6d %10.1f %10.3f  %-6s %s%s\n", c, info.time_ms, s.last_run_ms(), cr.source.c_str(), used,
                   u.pass_running ? ", a pass is running" : "");
-    }
-    std::sort(total_ms.begin(), total_ms.end());
-    min_ms = total_ms.front();
-    median = total_ms[total_ms.size() / 2];
+    };
   }
+  std::vector<double> node_ms;
+  double min_ms = 0;
+  const double median = timed_runs(s, repeat, /*warm_up=*/!async, cycle, &node_ms, &min_ms);
   const PlanningResult r = planner->read_result();
   const std::vector<StageTime> stages = stage_times(s, node_ms);
 
@@ -410,7 +401,7 @@ int run_synthetic(const Args& a, SessionOptions so, int repeat) {
   fill_sample_inputs(*s);
   std::vector<double> node_ms;
   double min_ms = 0;
-  const double median = timed_runs(*s, repeat, &node_ms, &min_ms);
+  const double median = timed_runs(*s, repeat, /*warm_up=*/true, [&](int) { s->run(); }, &node_ms, &min_ms);
 
   JsonWriter j;
   j.begin_object().key("model").value(a.get("model")).key("level").value(level_name(p.options().level));
