@@ -17,7 +17,7 @@ import torch.nn.functional as F
 from dvr_model import ModelFile, layouts, png, rng, scene
 from dvr_model.export_e2e import export, fold_batch_norm
 from dvr_model.reference import e2e
-from dvr_model.reference.config import config, vocabulary
+from dvr_model.reference.config import config, vocabulary, vocabulary_file
 
 torch.set_num_threads(2)
 REPO = os.path.abspath(os.path.join(os.path.dirname(__file__), os.pardir, os.pardir))
@@ -551,8 +551,7 @@ class Scenes(unittest.TestCase):
 # The committed tiny golden
 
 @unittest.skipUnless(
-    os.path.exists(os.path.join(__import__("dvr_model.reference.config", fromlist=["VOCAB_DIR"])
-                                .VOCAB_DIR, "trajectory_anchors_32.npy")),
+    os.path.isfile(vocabulary_file(32)),
     "the committed goldens were made with the real trajectory vocabulary, absent here "
     "(DVR_VOCAB_DIR); the C++ golden tests regenerate their reference outputs instead")
 class TinyGolden(unittest.TestCase):

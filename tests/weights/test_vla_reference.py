@@ -17,6 +17,7 @@ from dvr_model.convert_hf import convert
 from dvr_model.export import export_model
 from dvr_model.golden import scene_digest
 from dvr_model.reference import vla
+from dvr_model.reference.config import vocabulary_file
 from dvr_model.reference.vla_config import (ACTION_QUERY, COMMANDS, TEXT, VISUAL, command_of,
                                             sequence_layout, synthetic_ids, synthetic_prompt,
                                             vla_config)
@@ -666,8 +667,7 @@ class Converter(unittest.TestCase):
 
 
 @unittest.skipUnless(
-    os.path.exists(os.path.join(__import__("dvr_model.reference.config", fromlist=["VOCAB_DIR"])
-                                .VOCAB_DIR, "trajectory_anchors_32.npy")),
+    os.path.isfile(vocabulary_file(32)),
     "the committed goldens were made with the real trajectory vocabulary, absent here "
     "(DVR_VOCAB_DIR); the C++ golden tests regenerate their reference outputs instead")
 class TinyGolden(unittest.TestCase):

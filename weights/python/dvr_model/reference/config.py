@@ -247,11 +247,17 @@ def config(name):
 # Vocabulary
 
 
+def vocabulary_file(size, vocab_dir=None):
+    """The path of the NAVSIM K-means set `trajectory_anchors_<size>.npy` in the vocabulary
+    folder (DVR_VOCAB_DIR, default ../shared/data/vocab), whether or not it exists."""
+    vocab_dir = VOCAB_DIR if vocab_dir is None else vocab_dir
+    return os.path.join(vocab_dir, f"trajectory_anchors_{size}.npy")
+
+
 def vocabulary(size, vocab_dir=None):
     """The trajectory vocabulary [size, 8, 3] float32 and its source: the NAVSIM K-means set
     `trajectory_anchors_<size>.npy` when the folder has it, else a generated fan."""
-    vocab_dir = VOCAB_DIR if vocab_dir is None else vocab_dir
-    path = os.path.join(vocab_dir, f"trajectory_anchors_{size}.npy")
+    path = vocabulary_file(size, vocab_dir)
     if os.path.isfile(path):
         v = np.load(path).astype(np.float32)
         if v.shape != (size, 8, 3):
