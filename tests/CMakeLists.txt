@@ -53,7 +53,7 @@ if(NOT DVR_KERNELS_ONLY)
   # (a fixture) and the runtime is compared with those fresh outputs instead.
   set(DVR_VOCAB_DIR "${PROJECT_SOURCE_DIR}/../shared/data/vocab" CACHE PATH "trajectory vocabularies")
   set(_dvr_py_env "PYTHONPATH=${PROJECT_SOURCE_DIR}/weights/python;DVR_VOCAB_DIR=${DVR_VOCAB_DIR}")
-  dvr_add_test(test_e2e_golden runtime/test_e2e_golden.cpp)
+  dvr_add_test(test_e2e_golden runtime/test_e2e_golden.cpp support/golden_compare.cpp)
   target_link_libraries(test_e2e_golden PRIVATE dvr_runtime dvr_opencv)
   add_test(NAME e2e_tiny_export
            COMMAND /usr/bin/python3 -m dvr_model export-e2e --config tiny --seed 1
@@ -129,7 +129,7 @@ if(NOT DVR_KERNELS_ONLY)
     set_tests_properties(test_cli_run PROPERTIES FIXTURES_REQUIRED vla_tiny_model)
   endif()
   if(NOT CMAKE_CROSSCOMPILING_EMULATOR AND EXISTS "${DVR_VOCAB_DIR}/trajectory_anchors_32.npy")
-    dvr_add_test(test_vla_golden runtime/test_vla_golden.cpp)
+    dvr_add_test(test_vla_golden runtime/test_vla_golden.cpp support/golden_compare.cpp)
     target_link_libraries(test_vla_golden PRIVATE dvr_runtime dvr_opencv)
     set_tests_properties(test_vla_golden PROPERTIES FIXTURES_REQUIRED vla_tiny_model
                          ENVIRONMENT "${_dvr_vla_tiny_env}")

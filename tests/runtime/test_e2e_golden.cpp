@@ -17,6 +17,7 @@
 
 #include "kernels/core/error.h"
 #include "runtime/session.h"
+#include "tests/support/golden_compare.h"
 #include "weights/model_file.h"
 
 namespace dvr {
@@ -37,40 +38,16 @@ bool paths(Paths* p) {
   return true;
 }
 
-// RGB u8 pixels of a scene PNG.
-cv::Mat read_rgb(const std::string& path) {
-  cv::Mat bgr = cv::imread(path, cv::IMREAD_COLOR);
-  if (bgr.empty()) throw Error("cannot read " + path);
-  cv::Mat rgb;
-  cv::cvtColor(bgr, rgb, cv::COLOR_BGR2RGB);
-  return rgb;
-}
+using test::read_rgb;
 
-// Element-wise |a - b| <= atol + rtol |b|, reporting the worst element.
 struct Tolerance {
   double atol, rtol;
 };
 
 void expect_close(const std::string& name, const float* got, const float* w, int64_t n,
                   Tolerance tol) {
-  double worst = 0, worst_abs = 0, rms = 0;
-  int64_t at = 0;
-  for (int64_t i = 0; i < n; ++i) {
-    const double d = std::fabs(static_cast<double>(got[i]) - w[i]);
-    const double excess = d / (tol.atol + tol.rtol * std::fabs(w[i]));
-    rms += static_cast<double>(w[i]) * w[i];
-    worst_abs = std::max(worst_abs, d);
-    if (excess > worst || !(d == d)) {
-      worst = d == d ? excess : 1e30;
-      at = i;
-    }
-  }
-  std::printf("  %-22s %7lld values, rms %.3g, max |error| %.3g (%.2f of the tolerance)\n",
-              name.c_str(), static_cast<long long>(n), std::sqrt(rms / static_cast<double>(n)),
-              worst_abs, worst);
-  EXPECT_LE(worst, 1.0) << name << "[" << at << "]: runtime " << got[at] << ", reference " << w[at];
+  test::expect_close(name, got, w, n, tol.atol, tol.rtol);
 }
-
 void expect_close(const std::string& name, const float* got, const TensorInfo& want,
                   Tolerance tol) {
   expect_close(name, got, static_cast<const float*>(want.data),
@@ -108,12 +85,7 @@ class E2EGolden : public ::testing::Test {
     for (const std::string& name : s.input_names()) {
       TensorRef r = s.input(name);
       if (name.rfind("image.", 0) == 0) {
-        const cv::Mat rgb = read_rgb(p_.scene + "/cameras/" + name.substr(6) + ".png");
-        ASSERT_EQ(static_cast<int64_t>(rgb.rows), r.desc->shape[0]) << name;
-        ASSERT_EQ(static_cast<int64_t>(rgb.cols), r.desc->shape[1]) << name;
-        for (int y = 0; y < rgb.rows; ++y)
-          std::memcpy(static_cast<uint8_t*>(r.data) + static_cast<size_t>(y) * rgb.cols * 3,
-                      rgb.ptr(y), static_cast<size_t>(rgb.cols) * 3);
+        test::copy_rgb(read_rgb(p_.scene + "/cameras/" + name.substr(6) + ".png"), r, name);
       } else if (name == "ego_status") {
         // The reference's ego_status vector of the scene's ego.json (docs/SCENE_FORMAT.md).
         const TensorInfo& ego = golden_->tensor("ego_status");

@@ -18,6 +18,7 @@
 #include "kernels/arbiter/arbiter.h"
 #include "kernels/core/error.h"
 #include "runtime/session.h"
+#include "tests/support/golden_compare.h"
 #include "weights/model_file.h"
 
 namespace dvr {
@@ -38,51 +39,12 @@ bool paths(Paths* p) {
   return true;
 }
 
-cv::Mat read_rgb(const std::string& path) {
-  cv::Mat bgr = cv::imread(path, cv::IMREAD_COLOR);
-  if (bgr.empty()) throw Error("cannot read " + path);
-  cv::Mat rgb;
-  cv::cvtColor(bgr, rgb, cv::COLOR_BGR2RGB);
-  return rgb;
-}
+using test::expect_close;
+using test::expect_relative_rms;
+using test::read_rgb;
 
 const float* floats(const TensorInfo& t) { return static_cast<const float*>(t.data); }
 int64_t count(const TensorInfo& t) { return static_cast<int64_t>(t.nbytes / 4); }
-
-// Element-wise |a - b| <= atol + rtol |b|, reporting the worst element.
-void expect_close(const std::string& name, const float* got, const float* want, int64_t n,
-                  double atol, double rtol) {
-  double worst = 0, worst_abs = 0;
-  int64_t at = 0;
-  for (int64_t i = 0; i < n; ++i) {
-    const double d = std::fabs(static_cast<double>(got[i]) - want[i]);
-    const double excess = d / (atol + rtol * std::fabs(want[i]));
-    worst_abs = std::max(worst_abs, d);
-    if (excess > worst || !(d == d)) {
-      worst = d == d ? excess : 1e30;
-      at = i;
-    }
-  }
-  std::printf("  %-24s %8lld values, max |error| %.3g (%.2f of the tolerance)\n", name.c_str(),
-              static_cast<long long>(n), worst_abs, worst);
-  EXPECT_LE(worst, 1.0) << name << "[" << at << "]: runtime " << got[at] << ", reference "
-                        << want[at];
-}
-
-// sqrt(sum (a - b)^2 / sum b^2) <= limit.
-void expect_relative_rms(const std::string& name, const float* got, const float* want, int64_t n,
-                         double limit) {
-  double num = 0, den = 0;
-  for (int64_t i = 0; i < n; ++i) {
-    const double d = static_cast<double>(got[i]) - want[i];
-    num += d * d;
-    den += static_cast<double>(want[i]) * want[i];
-  }
-  const double rel = std::sqrt(num / std::max(den, 1e-300));
-  std::printf("  %-24s %8lld values, relative rms %.3g (limit %.3g)\n", name.c_str(),
-              static_cast<long long>(n), rel, limit);
-  EXPECT_LE(rel, limit) << name;
-}
 
 // Rows `rows` x columns `cols` (i32 index tensors) of each of `batch` [R, C] blocks.
 std::vector<float> cut(const float* t, int64_t batch, int64_t R, int64_t C, int64_t row_offset,
@@ -158,12 +120,7 @@ class VlaGolden : public ::testing::Test {
     for (const std::string& name : s.input_names()) {
       TensorRef r = s.input(name);
       if (name.rfind("image.", 0) == 0) {
-        const cv::Mat rgb = read_rgb(p_.scene + "/cameras/" + name.substr(6) + ".png");
-        ASSERT_EQ(static_cast<int64_t>(rgb.rows), r.desc->shape[0]) << name;
-        ASSERT_EQ(static_cast<int64_t>(rgb.cols), r.desc->shape[1]) << name;
-        for (int y = 0; y < rgb.rows; ++y)
-          std::memcpy(static_cast<uint8_t*>(r.data) + static_cast<size_t>(y) * rgb.cols * 3,
-                      rgb.ptr(y), static_cast<size_t>(rgb.cols) * 3);
+        test::copy_rgb(read_rgb(p_.scene + "/cameras/" + name.substr(6) + ".png"), r, name);
       } else if (name == "ego_status") {
         const TensorInfo& ego = golden_->tensor("ego_status");
         ASSERT_EQ(ego.nbytes, r.nbytes());
