@@ -88,20 +88,6 @@ std::shared_ptr<ModelFile> shared_model() {
 
 bool branches_vla_only() { return env_or("DVR_BENCH_VLA_BRANCHES", "all") == "vla"; }
 
-// Cameras the plan reads: the VLA views and, with the E2E branch, its views and drivable camera.
-std::vector<std::string> plan_cameras(const ModelFile& m, bool with_e2e) {
-  std::vector<std::string> cams = m.get_string_array("diffvla_pp.vla.cameras");
-  auto add = [&](const std::string& c) {
-    if (std::find(cams.begin(), cams.end(), c) == cams.end()) cams.push_back(c);
-  };
-  if (with_e2e) {
-    for (const std::string& c : m.get_string_array("diffvla_pp.e2e.cameras")) add(c);
-    if (m.find_meta("diffvla_pp.e2e.drivable.camera"))
-      add(m.get_string("diffvla_pp.e2e.drivable.camera"));
-  }
-  return cams;
-}
-
 // Seeded inputs when no scene is given: random pixels, ego status with the "straight" command.
 void fill_random_inputs(Session& s) {
   SplitMix64 rng(5);
@@ -224,7 +210,7 @@ void BM_vla_model(benchmark::State& state) {
       o.level = level;
     }
     if (const char* dir = env("DVR_BENCH_VLA_SCENE")) {
-      scene = load_scene(dir, plan_cameras(m, with_e2e));
+      scene = load_scene(dir, model_cameras(m, with_e2e));
       o.calibration = scene.calibration;
       have_scene = true;
     }

@@ -1,5 +1,6 @@
 #include "runtime/scene.h"
 
+#include <algorithm>
 #include <fstream>
 #include <sstream>
 
@@ -148,6 +149,21 @@ Scene load_scene(const std::string& dir, const std::vector<std::string>& cameras
     if (file_exists(mask)) s.drivable_masks[cam] = read_image(mask, true);
   }
   return s;
+}
+
+std::vector<std::string> model_cameras(const ModelFile& model, bool e2e, bool vla) {
+  std::vector<std::string> cams;
+  auto add = [&](const std::string& c) {
+    if (std::find(cams.begin(), cams.end(), c) == cams.end()) cams.push_back(c);
+  };
+  const bool diffvla = model.get_string("diffvla_pp.graph") == "diffvla_pp";
+  if (diffvla && e2e && model_has_branch(model, "e2e")) {
+    for (const std::string& c : model.get_string_array("diffvla_pp.e2e.cameras")) add(c);
+    add(model.get_string("diffvla_pp.e2e.drivable.camera"));
+  }
+  if (diffvla && vla && model_has_branch(model, "vla"))
+    for (const std::string& c : model.get_string_array("diffvla_pp.vla.cameras")) add(c);
+  return cams;
 }
 
 void bind_scene(Session& session, const Scene& scene) {

@@ -28,6 +28,13 @@ struct Scene {
   std::map<std::string, SceneImage> drivable_masks;  // camera name -> 0/1 mask
 };
 
+class ModelFile;
+
+// The cameras a plan over `model` reads, for load_scene: with `e2e`, the E2E branch's views and its
+// drivable-area camera; with `vla`, the VLA branch's views not already among them (branches the
+// file lacks add nothing).
+std::vector<std::string> model_cameras(const ModelFile& model, bool e2e = true, bool vla = true);
+
 // Reads calibration.json, ego.json and, for each camera in `cameras`, its image (PNG preferred
 // over JPEG) and optional drivable mask. Throws dvr::Error naming the file and the problem (missing
 // camera, wrong image size, malformed JSON, ...).

@@ -283,20 +283,12 @@ int run_scene(const Args& a, SessionOptions so, int repeat) {
   const std::string model = a.get("model");
   OpenOptions peek;
   peek.verify_checksums = false;  // the planner's load verifies
-  std::vector<std::string> cameras, vla_cameras;
+  std::vector<std::string> cameras;
   std::string drivable_cam;
   {
     auto m = ModelFile::open(model, peek);
-    if (model_has_branch(*m, "e2e")) {
-      cameras = m->get_string_array("diffvla_pp.e2e.cameras");
-      drivable_cam = m->get_string("diffvla_pp.e2e.drivable.camera");
-      if (std::find(cameras.begin(), cameras.end(), drivable_cam) == cameras.end()) cameras.push_back(drivable_cam);
-    }
-    if (model_has_branch(*m, "vla")) {
-      vla_cameras = m->get_string_array("diffvla_pp.vla.cameras");
-      for (const std::string& c : vla_cameras)
-        if (std::find(cameras.begin(), cameras.end(), c) == cameras.end()) cameras.push_back(c);
-    }
+    cameras = model_cameras(*m);
+    if (model_has_branch(*m, "e2e")) drivable_cam = m->get_string("diffvla_pp.e2e.drivable.camera");
   }
   const Scene scene = load_scene(a.get("scene"), cameras);
   so.calibration = scene.calibration;

@@ -53,11 +53,7 @@ TEST(E2EHashes, OutputsMatchTheStoredHashesAtEveryLevelAndThreadCount) {
   OpenOptions peek;
   peek.verify_checksums = false;
   const std::string source = ModelFile::open(model, peek)->get_string("diffvla_pp.e2e.plan.vocab_source");
-  auto file = ModelFile::open(model, peek);
-  std::vector<std::string> cameras = file->get_string_array("diffvla_pp.e2e.cameras");
-  if (model_has_branch(*file, "vla"))  // a combined file: the VLA views too (a subset as a rule)
-    for (const std::string& c : file->get_string_array("diffvla_pp.vla.cameras"))
-      if (std::find(cameras.begin(), cameras.end(), c) == cameras.end()) cameras.push_back(c);
+  const std::vector<std::string> cameras = model_cameras(*ModelFile::open(model, peek));
   const Scene scene = load_scene(scene_dir, cameras);
 
   const Hashes reference = run_and_hash(model, scene, Level::scalar, 1);
