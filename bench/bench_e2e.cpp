@@ -20,6 +20,7 @@
 #include "kernels/pool/pool.h"
 #include "kernels/registry.h"
 #include "runtime/model_gen.h"
+#include "runtime/planning_result.h"
 #include "runtime/scene.h"
 #include "runtime/session.h"
 
@@ -64,18 +65,6 @@ void fill_inputs(Session& s) {
   }
 }
 
-// The stage a node belongs to, from its name.
-std::string stage_of(const std::string& node) {
-  const size_t slash = node.find('/');
-  const std::string n = slash == std::string::npos ? node : node.substr(slash + 1);
-  for (const char* s :
-       {"e2e.preprocess", "e2e.backbone", "e2e.neck", "e2e.encoder", "e2e.bev", "e2e.agents",
-        "e2e.seg", "e2e.plan", "e2e.scorer", "e2e.drivable", "e2e.filter", "e2e.choice"}) {
-    if (n.rfind(s, 0) == 0) return std::string(s).substr(4);
-  }
-  return "other";
-}
-
 void BM_e2e_cycle(benchmark::State& state, const std::string& config) {
   const int threads = static_cast<int>(state.range(0));
   auto s = Session::load(model_path(config));
@@ -89,8 +78,7 @@ void BM_e2e_cycle(benchmark::State& state, const std::string& config) {
   double total_ms = 0;
   for (auto _ : state) {
     s->run();
-    for (size_t i = 0; i < s->node_ms().size(); ++i)
-      stage_ms[stage_of(s->plan().graph().nodes()[i].name)] += s->node_ms()[i];
+    for (const StageTime& st : stage_times(*s, s->node_ms())) stage_ms[st.stage] += st.ms;
     total_ms += s->last_run_ms();
   }
   const double flops = s->plan().total_flops();
@@ -109,10 +97,7 @@ void BM_e2e_model(benchmark::State& state, Profile profile) {
   const int threads = static_cast<int>(state.range(0));
   const std::string model = std::getenv("DVR_BENCH_E2E_MODEL");
   auto s = Session::load(model);
-  std::vector<std::string> cameras = s->model().get_string_array("diffvla_pp.e2e.cameras");
-  const std::string drivable = s->model().get_string("diffvla_pp.e2e.drivable.camera");
-  if (std::find(cameras.begin(), cameras.end(), drivable) == cameras.end()) cameras.push_back(drivable);
-  const Scene scene = load_scene(std::getenv("DVR_BENCH_E2E_SCENE"), cameras);
+  const Scene scene = load_scene(std::getenv("DVR_BENCH_E2E_SCENE"), model_cameras(s->model()));
   SessionOptions o;
   o.threads = threads;
   o.profile = profile;
@@ -125,8 +110,7 @@ void BM_e2e_model(benchmark::State& state, Profile profile) {
   double total_ms = 0;
   for (auto _ : state) {
     s->run();
-    for (size_t i = 0; i < s->node_ms().size(); ++i)
-      stage_ms[stage_of(s->plan().graph().nodes()[i].name)] += s->node_ms()[i];
+    for (const StageTime& st : stage_times(*s, s->node_ms())) stage_ms[st.stage] += st.ms;
     total_ms += s->last_run_ms();
   }
   const double n = static_cast<double>(state.iterations());
