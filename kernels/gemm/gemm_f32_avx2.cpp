@@ -37,6 +37,7 @@ struct Avx2 {
   static constexpr int kMR = 6;
   static constexpr int kPanels = 1;
   static constexpr int kMaxPanels = 4;
+  static constexpr bool kPrefetchC = false;
   static constexpr int64_t kMc = 222;
   static constexpr int64_t kKc = 256;
   static constexpr int tail_panels(int r) { return r == 1 ? 4 : r <= 3 ? 2 : 1; }

@@ -34,6 +34,7 @@ struct Avx512 {
   static constexpr int kMR = 14;
   static constexpr int kPanels = 2;
   static constexpr int kMaxPanels = 4;
+  static constexpr bool kPrefetchC = true;
   static constexpr int64_t kMc = 224;
   static constexpr int64_t kKc = 256;
   static constexpr int tail_panels(int r) { return r <= 3 ? 4 : 2; }

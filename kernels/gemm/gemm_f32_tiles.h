@@ -8,6 +8,7 @@
 //   kMc, kKc     rows / reduction steps of one packed A block (kMc a multiple of kMR, <= kGemmMc;
 //                kKc <= kGemmKc)
 //   kMaxPanels   widest tile used anywhere
+//   kPrefetchC   whether tiles prefetch the C rows of the next tiles (measured per ISA)
 //   tail_panels(r)  width of the tile for the r < kMR leftover rows of a block
 //   tile<R, P>(const GemmTileArgs&)  one R x 16P output tile over one K block
 #include <algorithm>
@@ -132,17 +133,27 @@ void gemm_f32_blocked_driver(const GemmF32BlockedArgs& g, ThreadSlice ts) {
       t.accumulate = pc > 0;
       t.finish = pc + kc >= g.K;
       t.act = g.act;
-      // Tiles run one after the other. The partial sums in C are re-read on every K block, and a
-      // thread's C block rarely stays in L2, so each tile prefetches its own rows of the next
-      // panel group's C (used one panel sweep later) and the next tile's C (for the first panel),
-      // and a slice of the next panel group's weights into L2.
+      // Tiles run one after the other. Each prefetches a slice of the next panel group's weights
+      // into L2. The partial sums in C are re-read on every K block, and a thread's C block
+      // rarely stays in L2, so where it pays (kPrefetchC) each tile also prefetches its own rows
+      // of the next panel group's C (used one panel sweep later) and the next tile's C.
       TileJob pending;
       bool have_pending = false;
       auto run = [&](const TileJob& job, const TileJob* next) {
-        if (next) prefetch_c<Isa>(g, ic, next->r, next->i, next->p, next->np);
-        if (job.np_next > 0) prefetch_c<Isa>(g, ic, job.r, job.i, job.p + job.np, job.np_next);
-        for (int64_t l = job.w_line0; l < job.w_line1; ++l) {
-          prefetch_line<2>(job.w_next + (l / kc) * wps + (l % kc) * kGemmNR);
+        if constexpr (Isa::kPrefetchC) {
+          if (next) prefetch_c<Isa>(g, ic, next->r, next->i, next->p, next->np);
+          if (job.np_next > 0) prefetch_c<Isa>(g, ic, job.r, job.i, job.p + job.np, job.np_next);
+        }
+        if (job.w_line0 < job.w_line1) {
+          // Line l is row l % kc of panel l / kc: one division per tile, not per line.
+          int64_t panel = job.w_line0 / kc, k = job.w_line0 - panel * kc;
+          for (int64_t l = job.w_line0; l < job.w_line1; ++l) {
+            prefetch_line<2>(job.w_next + panel * wps + k * kGemmNR);
+            if (++k == kc) {
+              k = 0;
+              ++panel;
+            }
+          }
         }
         t.a = apack + job.i * kc;
         t.w = g.W_packed + job.p * wps + pc * kGemmNR;
