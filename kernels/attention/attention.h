@@ -113,12 +113,13 @@ inline size_t mha_scratch_bytes(int64_t Lk, int64_t heads, int64_t head_dim, int
          sizeof(float);
 }
 
-// One thread's share: the keys of one kv head transposed [dh][Lk rounded up to 64] (kept while a
-// thread works through the query tiles of that head), scores [32][64] and o [32][dh].
+// One thread's share: the keys of one kv head transposed [dh][Lk rounded up to 64] and its values
+// copied contiguously [Lk rounded up][dh] (both kept while a thread works through the query tiles
+// of that head), scores [32][64] and o [32][dh].
 inline int64_t flash_attention_scratch_floats_per_thread(int64_t Lk, int64_t head_dim) {
   const int64_t lk = attention_round_up(Lk > 0 ? Lk : 1, kFlashKeyTile);
   return attention_round_up(
-      head_dim * lk + kFlashQueryTile * kFlashKeyTile + kFlashQueryTile * head_dim, 16);
+      2 * head_dim * lk + kFlashQueryTile * kFlashKeyTile + kFlashQueryTile * head_dim, 16);
 }
 
 inline size_t flash_attention_scratch_bytes(int64_t Lk, int64_t head_dim, int nth) {

@@ -13,8 +13,8 @@ namespace {
 struct Avx512 {
   using V = __m512;
   static constexpr int W = 16;
-  static constexpr int kScoreRows = 4, kScoreVecs = 2;
-  static constexpr int kPvRows = 4, kPvVecs = 2;
+  static constexpr int kScoreRows = 4, kScoreVecs = 4;
+  static constexpr int kPvRows = 4, kPvVecs = 4;
   static V load(const float* p) { return _mm512_loadu_ps(p); }
   static void store(float* p, V v) { _mm512_storeu_ps(p, v); }
   static V zero() { return _mm512_setzero_ps(); }

@@ -23,19 +23,26 @@ inline void score_tile(const float* const* q, const float* kt, int64_t kt_stride
                        int64_t slot0, float scale, float* const* s) {
   using V = typename T::V;
   V acc[NR][G];
+  #pragma GCC unroll 16
   for (int r = 0; r < NR; ++r)
+    #pragma GCC unroll 16
     for (int g = 0; g < G; ++g) acc[r][g] = T::zero();
   const float* k = kt + slot0;
   for (int64_t d = 0; d < dh; ++d, k += kt_stride) {
     V kv[G];
+    #pragma GCC unroll 16
     for (int g = 0; g < G; ++g) kv[g] = T::load(k + g * T::W);
+    #pragma GCC unroll 16
     for (int r = 0; r < NR; ++r) {
       const V qv = T::splat(q[r][d]);
+      #pragma GCC unroll 16
       for (int g = 0; g < G; ++g) acc[r][g] = T::fmadd(qv, kv[g], acc[r][g]);
     }
   }
   const V vs = T::splat(scale);
+  #pragma GCC unroll 16
   for (int r = 0; r < NR; ++r)
+    #pragma GCC unroll 16
     for (int g = 0; g < G; ++g) T::store(s[r] + slot0 + g * T::W, T::mul(acc[r][g], vs));
 }
 
@@ -116,25 +123,34 @@ inline void pv_tile(float* const* o, bool accumulate, const float* const* p, con
                     int64_t ldv, int64_t j0, int64_t j_common, const int64_t* j_end, int64_t d0) {
   using V = typename T::V;
   V acc[NR][C];
+  #pragma GCC unroll 16
   for (int r = 0; r < NR; ++r)
+    #pragma GCC unroll 16
     for (int c = 0; c < C; ++c) acc[r][c] = accumulate ? T::load(o[r] + d0 + c * T::W) : T::zero();
   for (int64_t j = j0; j < j_common; ++j) {
     const float* vj = v + j * ldv + d0;
     V vv[C];
+    #pragma GCC unroll 16
     for (int c = 0; c < C; ++c) vv[c] = T::load(vj + c * T::W);
+    #pragma GCC unroll 16
     for (int r = 0; r < NR; ++r) {
       const V pv = T::splat(p[r][j - j0]);
+      #pragma GCC unroll 16
       for (int c = 0; c < C; ++c) acc[r][c] = T::fmadd(pv, vv[c], acc[r][c]);
     }
   }
+  #pragma GCC unroll 16
   for (int r = 0; r < NR; ++r) {
     for (int64_t j = j_common; j < j_end[r]; ++j) {
       const V pv = T::splat(p[r][j - j0]);
       const float* vj = v + j * ldv + d0;
+      #pragma GCC unroll 16
       for (int c = 0; c < C; ++c) acc[r][c] = T::fmadd(pv, T::load(vj + c * T::W), acc[r][c]);
     }
   }
+  #pragma GCC unroll 16
   for (int r = 0; r < NR; ++r)
+    #pragma GCC unroll 16
     for (int c = 0; c < C; ++c) T::store(o[r] + d0 + c * T::W, acc[r][c]);
 }
 
@@ -251,7 +267,8 @@ void flash_attention(const FlashAttentionArgs& a, ThreadSlice ts) {
   if (units.empty()) return;
   const int64_t lkp = attention_round_up(std::max<int64_t>(a.Lk, 1), kFlashKeyTile);
   float* kt = a.scratch + ts.ith * flash_attention_scratch_floats_per_thread(a.Lk, dh);
-  float* sc = kt + dh * lkp;
+  float* vb = kt + dh * lkp;
+  float* sc = vb + dh * lkp;
   float* ob = sc + kFlashQueryTile * kFlashKeyTile;
   const int64_t offset = a.Lk - a.Lq;
   int64_t kt_head = -1, kt_keys = 0;  // kv head and number of keys already transposed
@@ -263,16 +280,25 @@ void flash_attention(const FlashAttentionArgs& a, ThreadSlice ts) {
     for (int64_t r = 0; r < nq; ++r)
       vis[r] = a.causal ? std::max<int64_t>(0, std::min(a.Lk, i0 + r + offset + 1)) : a.Lk;
     const int64_t vis_max = vis[nq - 1];
-    // Transposed keys of this kv head, extended tile by tile as far as this unit needs.
+    // Transposed keys and contiguous values of this kv head, extended tile by tile as far as
+    // this unit needs. Rows of K and V are a whole token apart (ldk, ldv): read in place, every
+    // key of a p V tile would sit on its own page.
     if (kvh != kt_head) {
       kt_head = kvh;
       kt_keys = 0;
     }
     const int64_t need = std::min(lkp, attention_round_up(vis_max, kFlashKeyTile));
-    for (int64_t d = 0; d < dh; ++d) {
-      for (int64_t j = kt_keys; j < need; ++j)
-        kt[d * lkp + j] = j < a.Lk ? a.K[j * a.ldk + kvh * dh + d] : 0.0f;
+    // Key by key (each a contiguous row of K), in groups of 8 keys so that every written line
+    // of kt takes 8 consecutive floats before the next row.
+    for (int64_t j0 = kt_keys; j0 < need; j0 += 8) {
+      const int64_t j1 = std::min(need, j0 + 8);
+      for (int64_t d = 0; d < dh; ++d) {
+        for (int64_t j = j0; j < j1; ++j)
+          kt[d * lkp + j] = j < a.Lk ? a.K[j * a.ldk + kvh * dh + d] : 0.0f;
+      }
     }
+    for (int64_t j = kt_keys; j < std::min(need, a.Lk); ++j)
+      std::copy(a.V + j * a.ldv + kvh * dh, a.V + j * a.ldv + kvh * dh + dh, vb + j * dh);
     kt_keys = std::max(kt_keys, need);
 
     float m[kFlashQueryTile], l[kFlashQueryTile];
@@ -316,10 +342,9 @@ void flash_attention(const FlashAttentionArgs& a, ThreadSlice ts) {
       // run the two groups separately so each row's accumulator starts where the contract says.
       int64_t split = 0;
       while (split < rows && first[split]) ++split;
-      const float* v = a.V + kvh * dh;
-      if (split > 0) pv<T>(o, false, p, split, v, a.ldv, dh, j0, j_end);
+      if (split > 0) pv<T>(o, false, p, split, vb, dh, dh, j0, j_end);
       if (split < rows)
-        pv<T>(o + split, true, p + split, rows - split, v, a.ldv, dh, j0, j_end + split);
+        pv<T>(o + split, true, p + split, rows - split, vb, dh, dh, j0, j_end + split);
     }
     for (int64_t r = 0; r < nq; ++r) {
       float* out = a.O + (i0 + r) * a.ldo + h * dh;
