@@ -38,17 +38,30 @@ struct Avx2 {
   static constexpr int kPanels = 1;
   static constexpr int kMaxPanels = 4;
   static constexpr bool kPrefetchC = false;
+  static constexpr bool kDirectA = true;
   static constexpr int64_t kMc = 222;
   static constexpr int64_t kKc = 256;
   static constexpr int tail_panels(int r) { return r == 1 ? 4 : r <= 3 ? 2 : 1; }
 
   template <int R, int P>
   static void tile(const GemmTileArgs& t) {
+    // Tiles of whole panels (all but the last of a row) load and store C without masks; A read
+    // in place (t.lda > 0) or packed.
+    const bool full = t.cols == kGemmNR * P;
+    if (t.lda > 0) {
+      full ? tile_body<R, P, true, true>(t) : tile_body<R, P, false, true>(t);
+    } else {
+      full ? tile_body<R, P, true, false>(t) : tile_body<R, P, false, false>(t);
+    }
+  }
+
+  template <int R, int P, bool kFull, bool kDirect>
+  static void tile_body(const GemmTileArgs& t) {
     constexpr int V = 2 * P;  // ymm vectors per row
     // Keep every weight vector of a step in registers when they fit beside the accumulators;
     // otherwise walk the panels one at a time (re-broadcasting A).
     constexpr int G = R * V + V + 1 <= 16 ? P : 1;  // panels per weight group
-    const int64_t cols = t.cols;
+    const int64_t cols = kFull ? kGemmNR * P : t.cols;
     __m256 acc[R][V];
 #pragma GCC unroll 8
     for (int r = 0; r < R; ++r) {
@@ -59,9 +72,12 @@ struct Avx2 {
       }
     }
     const float* a = t.a;
+    const int64_t a_row = kDirect ? t.lda : 1, a_step = kDirect ? 1 : R;
     const float* w = t.w;
     const int64_t ws = t.w_panel_stride;
-    for (int64_t k = 0; k < t.kc; ++k) {
+    const int64_t kc = t.kc;
+#pragma GCC unroll 4
+    for (int64_t k = 0; k < kc; ++k) {
 #pragma GCC unroll 4
       for (int g = 0; g < P; g += G) {
         __m256 wv[2 * G];
@@ -72,14 +88,14 @@ struct Avx2 {
         }
 #pragma GCC unroll 8
         for (int r = 0; r < R; ++r) {
-          const __m256 b = _mm256_broadcast_ss(a + r);
+          const __m256 b = _mm256_broadcast_ss(a + r * a_row);
 #pragma GCC unroll 8
           for (int v = 0; v < 2 * G; ++v) {
             acc[r][2 * g + v] = _mm256_fmadd_ps(b, wv[v], acc[r][2 * g + v]);
           }
         }
       }
-      a += R;
+      a += a_step;
       w += kGemmNR;
     }
     const __m256 zero = _mm256_setzero_ps();

@@ -35,13 +35,26 @@ struct Avx512 {
   static constexpr int kPanels = 2;
   static constexpr int kMaxPanels = 4;
   static constexpr bool kPrefetchC = true;
+  static constexpr bool kDirectA = false;  // measured slower with 14-row tiles
   static constexpr int64_t kMc = 224;
   static constexpr int64_t kKc = 256;
   static constexpr int tail_panels(int r) { return r <= 3 ? 4 : 2; }
 
   template <int R, int P>
   static void tile(const GemmTileArgs& t) {
-    const int64_t cols = t.cols;
+    // Tiles of whole panels (all but the last of a row) load and store C without masks; A read
+    // in place (t.lda > 0) or packed.
+    const bool full = t.cols == kGemmNR * P;
+    if (t.lda > 0) {
+      full ? tile_body<R, P, true, true>(t) : tile_body<R, P, false, true>(t);
+    } else {
+      full ? tile_body<R, P, true, false>(t) : tile_body<R, P, false, false>(t);
+    }
+  }
+
+  template <int R, int P, bool kFull, bool kDirect>
+  static void tile_body(const GemmTileArgs& t) {
+    const int64_t cols = kFull ? kGemmNR * P : t.cols;
     __m512 acc[R][P];
 #pragma GCC unroll 14
     for (int r = 0; r < R; ++r) {
@@ -53,6 +66,7 @@ struct Avx512 {
       }
     }
     const float* a = t.a;
+    const int64_t a_row = kDirect ? t.lda : 1, a_step = kDirect ? 1 : R;
     const float* w = t.w;
     const int64_t ws = t.w_panel_stride;
     for (int64_t k = 0; k < t.kc; ++k) {
@@ -61,11 +75,11 @@ struct Avx512 {
       for (int p = 0; p < P; ++p) wv[p] = _mm512_loadu_ps(w + p * ws);
 #pragma GCC unroll 14
       for (int r = 0; r < R; ++r) {
-        const __m512 b = _mm512_set1_ps(a[r]);
+        const __m512 b = _mm512_set1_ps(a[r * a_row]);
 #pragma GCC unroll 4
         for (int p = 0; p < P; ++p) acc[r][p] = _mm512_fmadd_ps(b, wv[p], acc[r][p]);
       }
-      a += R;
+      a += a_step;
       w += kGemmNR;
     }
     const __m512 zero = _mm512_setzero_ps();

@@ -20,6 +20,12 @@ class GemmF32RowSource {
   virtual ~GemmF32RowSource() = default;
   // Writes A[row0 + i, k0 + k] for i < rows, k < kc to dst[k * rows + i].
   virtual void pack(int64_t row0, int rows, int64_t k0, int64_t kc, float* dst) const = 0;
+  // A stored row-major in memory (row i at result + i * *lda), or nullptr when rows must be
+  // gathered through pack.
+  virtual const float* in_place(int64_t* lda) const {
+    (void)lda;
+    return nullptr;
+  }
 };
 
 struct GemmF32BlockedArgs {

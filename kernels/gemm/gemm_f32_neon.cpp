@@ -37,6 +37,7 @@ struct Neon {
   static constexpr int kPanels = 1;
   static constexpr int kMaxPanels = 4;
   static constexpr bool kPrefetchC = true;
+  static constexpr bool kDirectA = false;  // not measured on arm64 hardware: packed
   static constexpr int64_t kMc = 222;
   static constexpr int64_t kKc = 256;
   static constexpr int tail_panels(int r) { return r == 1 ? 4 : r == 2 ? 2 : 1; }

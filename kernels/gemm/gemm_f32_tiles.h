@@ -9,6 +9,8 @@
 //                kKc <= kGemmKc)
 //   kMaxPanels   widest tile used anywhere
 //   kPrefetchC   whether tiles prefetch the C rows of the next tiles (measured per ISA)
+//   kDirectA     whether tiles read an A stored as a matrix in place (GemmTileArgs::lda) instead
+//                of a packed copy
 //   tail_panels(r)  width of the tile for the r < kMR leftover rows of a block
 //   tile<R, P>(const GemmTileArgs&)  one R x 16P output tile over one K block
 #include <algorithm>
@@ -22,7 +24,8 @@
 namespace dvr {
 
 struct GemmTileArgs {
-  const float* a;          // packed A: R rows x kc, a[k * R + i]
+  const float* a;          // lda == 0: packed A, R rows x kc, a[k * R + i]; else a[i * lda + k]
+  int64_t lda;             // 0, or the row stride of A read in place (Isa::kDirectA)
   const float* w;          // first panel, at reduction step k0
   int64_t w_panel_stride;  // floats from one panel to the next (K * 16)
   int64_t kc;
@@ -37,6 +40,8 @@ struct GemmTileArgs {
 };
 
 using GemmTileFn = void (*)(const GemmTileArgs&);
+
+constexpr int64_t kGemmDirectMaxLda = 512;
 
 namespace gemm_tiles {
 
@@ -113,6 +118,14 @@ void gemm_f32_blocked_driver(const GemmF32BlockedArgs& g, ThreadSlice ts) {
     apack = g.scratch + ts.ith * gemm_f32_scratch_floats_per_thread(g.M, g.K);
     mc_max = Isa::kMc;
   }
+  // A stored as a matrix with short rows is read in place by ISAs whose tiles can (no packing
+  // pass); the blocking stays the same. Rows further apart than kGemmDirectMaxLda floats are
+  // packed: measured, reading them in place is slower (the block's rows fall on few cache sets
+  // and many pages) than the packing pass costs.
+  int64_t lda = 0;
+  const float* a_direct = Isa::kDirectA ? g.A->in_place(&lda) : nullptr;
+  if (lda > kGemmDirectMaxLda) a_direct = nullptr;
+  if (a_direct) mc_max = Isa::kMc;
   const int64_t wps = g.K * kGemmNR;
 
   for (int64_t ic = rows.begin; ic < rows.end; ic += mc_max) {
@@ -121,11 +134,14 @@ void gemm_f32_blocked_driver(const GemmF32BlockedArgs& g, ThreadSlice ts) {
     const int tail_rows = static_cast<int>(mc - m_main);
     for (int64_t pc = 0; pc == 0 || pc < g.K; pc += Isa::kKc) {
       const int64_t kc = std::min<int64_t>(Isa::kKc, g.K - pc);
-      for (int64_t i = 0; i < mc; i += Isa::kMR) {
-        g.A->pack(ic + i, static_cast<int>(std::min<int64_t>(Isa::kMR, mc - i)), pc, kc,
-                  apack + i * kc);
+      if (!a_direct) {
+        for (int64_t i = 0; i < mc; i += Isa::kMR) {
+          g.A->pack(ic + i, static_cast<int>(std::min<int64_t>(Isa::kMR, mc - i)), pc, kc,
+                    apack + i * kc);
+        }
       }
       GemmTileArgs t;
+      t.lda = a_direct ? lda : 0;
       t.w_panel_stride = wps;
       t.kc = kc;
       t.ldc = g.ldc;
@@ -155,7 +171,7 @@ void gemm_f32_blocked_driver(const GemmF32BlockedArgs& g, ThreadSlice ts) {
             }
           }
         }
-        t.a = apack + job.i * kc;
+        t.a = a_direct ? a_direct + (ic + job.i) * lda + pc : apack + job.i * kc;
         t.w = g.W_packed + job.p * wps + pc * kGemmNR;
         t.c = g.C + (ic + job.i) * g.ldc + job.p * kGemmNR;
         t.cols = std::min<int64_t>(job.np * kGemmNR, g.N - job.p * kGemmNR);
@@ -203,6 +219,10 @@ template <class Isa>
 class GemmMatrixRows final : public GemmF32RowSource {
  public:
   GemmMatrixRows(const float* a, int64_t lda) : a_(a), lda_(lda) {}
+  const float* in_place(int64_t* lda) const override {
+    *lda = lda_;
+    return a_;
+  }
   void pack(int64_t row0, int rows, int64_t k0, int64_t kc, float* dst) const override {
     if (rows == Isa::kMR) {
       pack_rows<Isa::kMR>(row0, k0, kc, dst);
