@@ -5,8 +5,9 @@
 // chain acc = fma(a[m,k], w[k,n], acc) over k in order, so the result equals the scalar reference.
 // The leftover rows of a block use shorter tiles that span more panels (1 x 64, 2 x 32, 3 x 32, 4 x
 // 16, 5 x 16) so that at least six independent FMA chains hide the FMA latency. A is packed per
-// thread into k-major micro-panels (gemm_f32_tiles.h); blocks of 222 x 256 keep the packed A block
-// in L2 and one 16 KiB weight micro-panel in L1 across all row tiles of the block.
+// thread into k-major micro-panels (gemm_f32_tiles.h), except a matrix whose rows are at most
+// kGemmDirectMaxLda floats apart, which the tiles read in place; blocks of 222 x 256 keep the A
+// block in L2 and one 16 KiB weight micro-panel in L1 across all row tiles of the block.
 #include <immintrin.h>
 
 #include "kernels/gemm/gemm_f32_tiles.h"
