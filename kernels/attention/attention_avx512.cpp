@@ -1,6 +1,6 @@
-// AVX-512 attention: attention_simd.h over 16-lane vectors. Scores in tiles of 4 query rows x 32
-// keys, p V in tiles of 4 rows x 32 values of d (8 accumulators each; 32 fits the model's
-// 32-wide heads).
+// AVX-512 attention: attention_simd.h over 16-lane vectors. Scores in tiles of 4 query rows x 64
+// keys, p V in tiles of 4 rows x 64 values of d (16 accumulators each; measured faster than
+// 4 x 32 at the LLM and CLIP shapes once the values are read contiguously).
 #include <immintrin.h>
 
 #include "kernels/attention/attention_simd.h"
@@ -25,6 +25,18 @@ struct Avx512 {
   static V sub(V a, V b) { return _mm512_sub_ps(a, b); }
   static V max(V a, V b) { return _mm512_max_ps(a, b); }
   static V exp(V a) { return math::exp_f32x16(a); }
+  static float lane_max(V v) {
+    const __m256 m8 = _mm256_max_ps(_mm512_castps512_ps256(v), _mm512_extractf32x8_ps(v, 1));
+    __m128 m4 = _mm_max_ps(_mm256_castps256_ps128(m8), _mm256_extractf128_ps(m8, 1));
+    m4 = _mm_max_ps(m4, _mm_movehl_ps(m4, m4));
+    return _mm_cvtss_f32(_mm_max_ss(m4, _mm_shuffle_ps(m4, m4, 1)));
+  }
+  static float lane_halving_sum(V v) {
+    const __m256 s8 = _mm256_add_ps(_mm512_castps512_ps256(v), _mm512_extractf32x8_ps(v, 1));
+    __m128 s4 = _mm_add_ps(_mm256_castps256_ps128(s8), _mm256_extractf128_ps(s8, 1));
+    s4 = _mm_add_ps(s4, _mm_movehl_ps(s4, s4));
+    return _mm_cvtss_f32(_mm_add_ss(s4, _mm_shuffle_ps(s4, s4, 1)));
+  }
 };
 
 }  // namespace

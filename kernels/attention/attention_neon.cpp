@@ -24,6 +24,11 @@ struct Neon {
   static V sub(V a, V b) { return vsubq_f32(a, b); }
   static V max(V a, V b) { return vmaxq_f32(a, b); }
   static V exp(V a) { return math::exp_f32x4(a); }
+  static float lane_max(V v) { return vmaxvq_f32(v); }
+  static float lane_halving_sum(V v) {
+    const float32x2_t s2 = vadd_f32(vget_low_f32(v), vget_high_f32(v));  // lanes j + j + 2
+    return vget_lane_f32(s2, 0) + vget_lane_f32(s2, 1);
+  }
 };
 
 }  // namespace

@@ -5,7 +5,8 @@
 //
 // T provides: V, W (lanes), score tile shape kScoreRows x kScoreVecs, p V tile shape
 // kPvRows x kPvVecs, and load, store, zero, splat, fmadd(a, b, c) = a b + c, mul, add, max,
-// exp (kernels/math). Each helper below performs, lane by lane, the canonical order of
+// exp (kernels/math), lane_max (any order) and lane_halving_sum (lanes[j] += lanes[j + h] for
+// h = W/2 .. 1, j < h; returns lane 0). Each helper below performs, lane by lane, the canonical order of
 // attention.h; the arithmetic of a lane never depends on W or on the tile shapes.
 #include <algorithm>
 #include <cmath>
@@ -66,16 +67,12 @@ inline void scores(const float* const* q, int64_t rows, const float* kt, int64_t
   for (; r < rows; ++r) score_rows<T, 1>(q + r, kt, kt_stride, dh, slots, scale, s + r);
 }
 
-// Order-free maximum of n floats (n a multiple of W).
+// Order-free maximum of n floats (n a multiple of W), the lanes reduced in registers (T::lane_max).
 template <class T>
 inline float max_of(const float* v, int64_t n) {
   typename T::V m = T::load(v);
   for (int64_t j = T::W; j < n; j += T::W) m = T::max(m, T::load(v + j));
-  alignas(64) float lanes[T::W];
-  T::store(lanes, m);
-  float out = lanes[0];
-  for (int l = 1; l < T::W; ++l) out = lanes[l] > out ? lanes[l] : out;
-  return out;
+  return T::lane_max(m);
 }
 
 // p[j] = exp(p[j] - m) for n floats (n a multiple of W).
@@ -94,11 +91,7 @@ inline float halving_tree(const float* p) {
   for (int64_t k = 0; k < NV; ++k) t[k] = T::load(p + k * T::W);
   for (int64_t h = NV / 2; h >= 1; h /= 2)
     for (int64_t k = 0; k < h; ++k) t[k] = T::add(t[k], t[k + h]);
-  alignas(64) float lanes[T::W];
-  T::store(lanes, t[0]);
-  for (int h = T::W / 2; h >= 1; h /= 2)
-    for (int j = 0; j < h; ++j) lanes[j] = lanes[j] + lanes[j + h];
-  return lanes[0];
+  return T::lane_halving_sum(t[0]);
 }
 
 // The 32-lane canonical sum of norm.h over n values padded with +0 to a multiple of 32 (all
@@ -325,18 +318,26 @@ void flash_attention(const FlashAttentionArgs& a, ThreadSlice ts) {
       }
       scores<T>(q, rows, kt + j0, lkp, dh, kFlashKeyTile, a.scale, s);
       bool first[kFlashQueryTile];
+      // New running maxima first, then every row's alpha = exp(m - m_new) in one vector pass
+      // (the same function lane by lane as math::exp_f32), then the rows' updates.
+      alignas(64) float m_new[kFlashQueryTile], alpha[kFlashQueryTile];
       for (int64_t r = 0; r < rows; ++r) {
         const int64_t rr = r0 + r;
         for (int64_t t = j_end[r] - j0; t < kFlashKeyTile; ++t) s[r][t] = -INFINITY;
         const float tile_max = max_of<T>(s[r], kFlashKeyTile);
-        const float m_new = tile_max > m[rr] ? tile_max : m[rr];
-        const float alpha = math::exp_f32(m[rr] - m_new);
-        exp_shifted<T>(s[r], kFlashKeyTile, m_new);
-        l[rr] = std::fma(l[rr], alpha, halving_tree<T, kFlashKeyTile>(s[r]));
+        m_new[r] = tile_max > m[rr] ? tile_max : m[rr];
+        alpha[r] = m[rr] - m_new[r];
+      }
+      for (int64_t r = rows; r < attention_round_up(rows, T::W); ++r) alpha[r] = 0.0f;
+      for (int64_t r = 0; r < rows; r += T::W) T::store(alpha + r, T::exp(T::load(alpha + r)));
+      for (int64_t r = 0; r < rows; ++r) {
+        const int64_t rr = r0 + r;
+        exp_shifted<T>(s[r], kFlashKeyTile, m_new[r]);
+        l[rr] = std::fma(l[rr], alpha[r], halving_tree<T, kFlashKeyTile>(s[r]));
         first[r] = m[rr] == -INFINITY;
         // o * alpha; o * 1 == o, and the first tile starts the chain from +0 instead.
-        if (!first[r] && alpha != 1.0f) scale_row<T>(o[r], dh, alpha);
-        m[rr] = m_new;
+        if (!first[r] && alpha[r] != 1.0f) scale_row<T>(o[r], dh, alpha[r]);
+        m[rr] = m_new[r];
       }
       // Rows starting their chain in this tile come first in causal order only when r0 moves;
       // run the two groups separately so each row's accumulator starts where the contract says.
