@@ -13,6 +13,7 @@
 #include <cstdint>
 
 #include "kernels/attention/attention.h"
+#include "kernels/gemm/gemm_pack_simd.h"
 #include "kernels/math/math_scalar.h"
 
 namespace dvr::attention_simd {
@@ -250,6 +251,33 @@ void mha(const MhaArgs& a, ThreadSlice ts) {
   }
 }
 
+// kt[d * lkp + j] = keys j of k (rows kld apart) for j in [j_begin, j_end) (multiples of 8),
+// +0 for j >= lk: blocks of keys x d through the register transposes of gemm_pack_simd.h where
+// the file has them, each key row read contiguously.
+inline void transpose_keys(const float* k, int64_t kld, int64_t lk, int64_t dh, int64_t j_begin,
+                           int64_t j_end, float* kt, int64_t lkp) {
+  static const float kZeroRow[512] = {};
+  int64_t j0 = j_begin;
+#if defined(DVR_PACK_TRANSPOSE)
+  constexpr int B = kPackBlock;
+  if (dh <= 512) {
+    for (; j0 + B <= j_end; j0 += B) {
+      const float* rows[B];
+      for (int r = 0; r < B; ++r) rows[r] = j0 + r < lk ? k + (j0 + r) * kld : kZeroRow;
+      int64_t d = 0;
+      for (; d + B <= dh; d += B) transpose_block(rows, d, kt + d * lkp + j0, lkp, B);
+      for (; d < dh; ++d)
+        for (int r = 0; r < B; ++r) kt[d * lkp + j0 + r] = rows[r][d];
+    }
+  }
+#endif
+  for (; j0 < j_end; j0 += 8) {
+    const int64_t j1 = std::min(j_end, j0 + 8);
+    for (int64_t d = 0; d < dh; ++d)
+      for (int64_t j = j0; j < j1; ++j) kt[d * lkp + j] = j < lk ? k[j * kld + d] : 0.0f;
+  }
+}
+
 template <class T>
 void flash_attention(const FlashAttentionArgs& a, ThreadSlice ts) {
   const int64_t dh = a.head_dim;
@@ -281,15 +309,7 @@ void flash_attention(const FlashAttentionArgs& a, ThreadSlice ts) {
       kt_keys = 0;
     }
     const int64_t need = std::min(lkp, attention_round_up(vis_max, kFlashKeyTile));
-    // Key by key (each a contiguous row of K), in groups of 8 keys so that every written line
-    // of kt takes 8 consecutive floats before the next row.
-    for (int64_t j0 = kt_keys; j0 < need; j0 += 8) {
-      const int64_t j1 = std::min(need, j0 + 8);
-      for (int64_t d = 0; d < dh; ++d) {
-        for (int64_t j = j0; j < j1; ++j)
-          kt[d * lkp + j] = j < a.Lk ? a.K[j * a.ldk + kvh * dh + d] : 0.0f;
-      }
-    }
+    transpose_keys(a.K + kvh * dh, a.ldk, a.Lk, dh, kt_keys, need, kt, lkp);
     for (int64_t j = kt_keys; j < std::min(need, a.Lk); ++j)
       std::copy(a.V + j * a.ldv + kvh * dh, a.V + j * a.ldv + kvh * dh + dh, vb + j * dh);
     kt_keys = std::max(kt_keys, need);
