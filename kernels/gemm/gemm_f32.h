@@ -28,7 +28,7 @@ namespace dvr {
 
 constexpr int64_t kGemmNR = 16;
 constexpr int64_t kGemmMc = 224;  // most rows of A packed at once per thread
-constexpr int64_t kGemmKc = 256;  // most columns of A (reduction steps) packed at once
+constexpr int64_t kGemmKc = 512;  // most columns of A (reduction steps) packed at once
 
 enum class GemmAct : uint8_t { none, relu };
 

@@ -4,7 +4,9 @@
 // step two weight loads, fourteen broadcasts of A and 28 FMAs. Each accumulator lane is one
 // output's chain acc = fma(a[m,k], w[k,n], acc) over k in order, so the result equals the scalar
 // reference. Leftover rows of a block use 1..3 x 64 and 4..13 x 32 tiles, at least four independent
-// chains per step. Packed A blocks are 224 x 256 (in L2); a weight micro-panel pair is 32 KiB (L1).
+// chains per step. Packed A blocks are 224 x 512 (448 KiB, in L2) and a weight micro-panel pair of
+// a block 64 KiB: measured against 128, 192, 256 and 384 reduction steps, 512 was fastest at large
+// K (half the C reloads of 256) and within noise elsewhere.
 #include <immintrin.h>
 
 #include "kernels/gemm/gemm_f32_tiles.h"
@@ -37,7 +39,7 @@ struct Avx512 {
   static constexpr bool kPrefetchC = true;
   static constexpr bool kDirectA = false;  // measured slower with 14-row tiles
   static constexpr int64_t kMc = 224;
-  static constexpr int64_t kKc = 256;
+  static constexpr int64_t kKc = 512;
   static constexpr int tail_panels(int r) { return r <= 3 ? 4 : 2; }
 
   template <int R, int P>
