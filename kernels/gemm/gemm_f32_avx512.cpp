@@ -44,14 +44,7 @@ struct Avx512 {
 
   template <int R, int P>
   static void tile(const GemmTileArgs& t) {
-    // Tiles of whole panels (all but the last of a row) load and store C without masks; A read
-    // in place (t.lda > 0) or packed.
-    const bool full = t.cols == kGemmNR * P;
-    if (t.lda > 0) {
-      full ? tile_body<R, P, true, true>(t) : tile_body<R, P, false, true>(t);
-    } else {
-      full ? tile_body<R, P, true, false>(t) : tile_body<R, P, false, false>(t);
-    }
+    gemm_tiles::run_body<Avx512, R, P>(t);
   }
 
   template <int R, int P, bool kFull, bool kDirect>

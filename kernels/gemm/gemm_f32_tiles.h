@@ -45,6 +45,23 @@ constexpr int64_t kGemmDirectMaxLda = 512;
 
 namespace gemm_tiles {
 
+// For ISAs whose tiles are Isa::tile_body<R, P, kFull, kDirect>: whole-panel tiles (all but the
+// last of a row) load and store C without masks, and A is read in place (t.lda > 0, only where
+// Isa::kDirectA) or packed.
+template <class Isa, int R, int P>
+void run_body(const GemmTileArgs& t) {
+  const bool full = t.cols == kGemmNR * P;
+  if constexpr (Isa::kDirectA) {
+    if (t.lda > 0) {
+      full ? Isa::template tile_body<R, P, true, true>(t)
+           : Isa::template tile_body<R, P, false, true>(t);
+      return;
+    }
+  }
+  full ? Isa::template tile_body<R, P, true, false>(t)
+       : Isa::template tile_body<R, P, false, false>(t);
+}
+
 template <class Isa, int R, int P>
 constexpr GemmTileFn entry() {
   if constexpr (R >= 1 && P >= 1 &&
