@@ -8,7 +8,6 @@
 
 #include <cmath>
 #include <cstdio>
-#include <cstdlib>
 #include <cstring>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -22,21 +21,6 @@
 
 namespace dvr {
 namespace {
-
-struct Paths {
-  std::string model, golden, scene;
-};
-
-bool paths(Paths* p) {
-  const char* m = std::getenv("DVR_E2E_MODEL");
-  const char* g = std::getenv("DVR_E2E_GOLDEN_DIR");
-  const char* s = std::getenv("DVR_E2E_SCENE_DIR");
-  if (!m || !g) return false;
-  p->model = m;
-  p->golden = g;
-  p->scene = s ? s : p->golden + "/scene";
-  return true;
-}
 
 using test::read_rgb;
 
@@ -76,7 +60,7 @@ constexpr Tolerance kTolerance{6e-5, 6e-5};
 class E2EGolden : public ::testing::Test {
  protected:
   void SetUp() override {
-    if (!paths(&p_))
+    if (!test::golden_paths("E2E", "scene", &p_))
       GTEST_SKIP() << "DVR_E2E_MODEL / DVR_E2E_GOLDEN_DIR not set (run through ctest)";
     golden_ = ModelFile::open(p_.golden + "/golden.dvr");
   }
@@ -84,14 +68,8 @@ class E2EGolden : public ::testing::Test {
   void run_scene(Session& s) {
     for (const std::string& name : s.input_names()) {
       TensorRef r = s.input(name);
-      if (name.rfind("image.", 0) == 0) {
-        test::copy_rgb(read_rgb(p_.scene + "/cameras/" + name.substr(6) + ".png"), r, name);
-      } else if (name == "ego_status") {
-        // The reference's ego_status vector of the scene's ego.json (docs/SCENE_FORMAT.md).
-        const TensorInfo& ego = golden_->tensor("ego_status");
-        ASSERT_EQ(ego.nbytes, r.nbytes());
-        std::memcpy(r.data, ego.data, ego.nbytes);
-      } else if (name == "drivable_mask") {
+      if (test::bind_image_or_ego(name, r, p_.scene, *golden_)) continue;
+      if (name == "drivable_mask") {
         // drivable/<CAM>.png: drivable where the first channel is above 127.
         const cv::Mat rgb =
             read_rgb(p_.scene + "/drivable/" +
@@ -130,7 +108,7 @@ class E2EGolden : public ::testing::Test {
                 kTolerance.atol + kTolerance.rtol * std::fabs(score));
   }
 
-  Paths p_;
+  test::GoldenPaths p_;
   std::unique_ptr<ModelFile> golden_;
   std::string keep_name_ = "filter.keep";
 };

@@ -8,8 +8,6 @@
 
 #include <cmath>
 #include <cstdio>
-#include <cstdlib>
-#include <cstring>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <string>
@@ -24,24 +22,8 @@
 namespace dvr {
 namespace {
 
-struct Paths {
-  std::string model, golden, scene;
-};
-
-bool paths(Paths* p) {
-  const char* m = std::getenv("DVR_VLA_MODEL");
-  const char* g = std::getenv("DVR_VLA_GOLDEN_DIR");
-  const char* s = std::getenv("DVR_VLA_SCENE_DIR");
-  if (!m || !g || !s) return false;
-  p->model = m;
-  p->golden = g;
-  p->scene = s;
-  return true;
-}
-
 using test::expect_close;
 using test::expect_relative_rms;
-using test::read_rgb;
 
 const float* floats(const TensorInfo& t) { return static_cast<const float*>(t.data); }
 int64_t count(const TensorInfo& t) { return static_cast<int64_t>(t.nbytes / 4); }
@@ -111,26 +93,18 @@ Tolerances tolerances(const ModelFile& golden) {
 class VlaGolden : public ::testing::Test {
  protected:
   void SetUp() override {
-    if (!paths(&p_))
+    if (!test::golden_paths("VLA", nullptr, &p_))
       GTEST_SKIP() << "DVR_VLA_MODEL / DVR_VLA_GOLDEN_DIR / DVR_VLA_SCENE_DIR not set (run "
                       "through ctest)";
     golden_ = ModelFile::open(p_.golden + "/golden.dvr");
   }
   void bind(Session& s) {
     for (const std::string& name : s.input_names()) {
-      TensorRef r = s.input(name);
-      if (name.rfind("image.", 0) == 0) {
-        test::copy_rgb(read_rgb(p_.scene + "/cameras/" + name.substr(6) + ".png"), r, name);
-      } else if (name == "ego_status") {
-        const TensorInfo& ego = golden_->tensor("ego_status");
-        ASSERT_EQ(ego.nbytes, r.nbytes());
-        std::memcpy(r.data, ego.data, ego.nbytes);
-      } else {
+      if (!test::bind_image_or_ego(name, s.input(name), p_.scene, *golden_))
         FAIL() << "unexpected input " << name;
-      }
     }
   }
-  Paths p_;
+  test::GoldenPaths p_;
   std::unique_ptr<ModelFile> golden_;
 };
 

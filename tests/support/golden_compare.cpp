@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -27,6 +28,32 @@ void copy_rgb(const cv::Mat& rgb, TensorRef input, const std::string& name) {
   for (int y = 0; y < rgb.rows; ++y)
     std::memcpy(static_cast<uint8_t*>(input.data) + static_cast<size_t>(y) * rgb.cols * 3,
                 rgb.ptr(y), static_cast<size_t>(rgb.cols) * 3);
+}
+
+bool golden_paths(const std::string& prefix, const char* default_scene, GoldenPaths* p) {
+  const char* m = std::getenv(("DVR_" + prefix + "_MODEL").c_str());
+  const char* g = std::getenv(("DVR_" + prefix + "_GOLDEN_DIR").c_str());
+  const char* s = std::getenv(("DVR_" + prefix + "_SCENE_DIR").c_str());
+  if (!m || !g || (!s && !default_scene)) return false;
+  p->model = m;
+  p->golden = g;
+  p->scene = s ? std::string(s) : p->golden + "/" + default_scene;
+  return true;
+}
+
+bool bind_image_or_ego(const std::string& name, TensorRef input, const std::string& scene,
+                       const ModelFile& golden) {
+  if (name.rfind("image.", 0) == 0) {
+    copy_rgb(read_rgb(scene + "/cameras/" + name.substr(6) + ".png"), input, name);
+    return true;
+  }
+  if (name == "ego_status") {
+    const TensorInfo& ego = golden.tensor("ego_status");
+    EXPECT_EQ(ego.nbytes, input.nbytes()) << name;
+    if (ego.nbytes == input.nbytes()) std::memcpy(input.data, ego.data, ego.nbytes);
+    return true;
+  }
+  return false;
 }
 
 void expect_close(const std::string& name, const float* got, const float* want, int64_t n,
