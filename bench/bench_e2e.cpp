@@ -65,6 +65,18 @@ void fill_inputs(Session& s) {
   }
 }
 
+// One cycle per benchmark iteration; adds each runtime stage's milliseconds (the names diffvla run
+// reports) to stage_ms and returns the cycles' total.
+double timed_cycles(benchmark::State& state, Session& s, std::map<std::string, double>* stage_ms) {
+  double total_ms = 0;
+  for (auto _ : state) {
+    s.run();
+    for (const StageTime& st : stage_times(s, s.node_ms())) (*stage_ms)[st.stage] += st.ms;
+    total_ms += s.last_run_ms();
+  }
+  return total_ms;
+}
+
 void BM_e2e_cycle(benchmark::State& state, const std::string& config) {
   const int threads = static_cast<int>(state.range(0));
   auto s = Session::load(model_path(config));
@@ -75,12 +87,7 @@ void BM_e2e_cycle(benchmark::State& state, const std::string& config) {
   fill_inputs(*s);
   s->run();
   std::map<std::string, double> stage_ms;
-  double total_ms = 0;
-  for (auto _ : state) {
-    s->run();
-    for (const StageTime& st : stage_times(*s, s->node_ms())) stage_ms[st.stage] += st.ms;
-    total_ms += s->last_run_ms();
-  }
+  const double total_ms = timed_cycles(state, *s, &stage_ms);
   const double flops = s->plan().total_flops();
   state.counters["GFLOP/s"] = benchmark::Counter(
       flops * static_cast<double>(state.iterations()) * 1e-9, benchmark::Counter::kIsRate);
@@ -107,12 +114,7 @@ void BM_e2e_model(benchmark::State& state, Profile profile) {
   bind_scene(*s, scene);
   s->run();
   std::map<std::string, double> stage_ms;
-  double total_ms = 0;
-  for (auto _ : state) {
-    s->run();
-    for (const StageTime& st : stage_times(*s, s->node_ms())) stage_ms[st.stage] += st.ms;
-    total_ms += s->last_run_ms();
-  }
+  const double total_ms = timed_cycles(state, *s, &stage_ms);
   const double n = static_cast<double>(state.iterations());
   const Plan& p = s->plan();
   state.counters["GFLOP/s"] =
