@@ -6,8 +6,8 @@
 // T provides: V, W (lanes), score tile shape kScoreRows x kScoreVecs, p V tile shape
 // kPvRows x kPvVecs, and load, store, zero, splat, fmadd(a, b, c) = a b + c, mul, add, max,
 // exp (kernels/math), lane_max (any order) and lane_halving_sum (lanes[j] += lanes[j + h] for
-// h = W/2 .. 1, j < h; returns lane 0). Each helper below performs, lane by lane, the canonical order of
-// attention.h; the arithmetic of a lane never depends on W or on the tile shapes.
+// h = W/2 .. 1, j < h; returns lane 0). Each helper below performs, lane by lane, the canonical
+// order of attention.h; the arithmetic of a lane never depends on W or on the tile shapes.
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
@@ -25,26 +25,26 @@ inline void score_tile(const float* const* q, const float* kt, int64_t kt_stride
                        int64_t slot0, float scale, float* const* s) {
   using V = typename T::V;
   V acc[NR][G];
-  #pragma GCC unroll 16
+#pragma GCC unroll 16
   for (int r = 0; r < NR; ++r)
-    #pragma GCC unroll 16
+#pragma GCC unroll 16
     for (int g = 0; g < G; ++g) acc[r][g] = T::zero();
   const float* k = kt + slot0;
   for (int64_t d = 0; d < dh; ++d, k += kt_stride) {
     V kv[G];
-    #pragma GCC unroll 16
+#pragma GCC unroll 16
     for (int g = 0; g < G; ++g) kv[g] = T::load(k + g * T::W);
-    #pragma GCC unroll 16
+#pragma GCC unroll 16
     for (int r = 0; r < NR; ++r) {
       const V qv = T::splat(q[r][d]);
-      #pragma GCC unroll 16
+#pragma GCC unroll 16
       for (int g = 0; g < G; ++g) acc[r][g] = T::fmadd(qv, kv[g], acc[r][g]);
     }
   }
   const V vs = T::splat(scale);
-  #pragma GCC unroll 16
+#pragma GCC unroll 16
   for (int r = 0; r < NR; ++r)
-    #pragma GCC unroll 16
+#pragma GCC unroll 16
     for (int g = 0; g < G; ++g) T::store(s[r] + slot0 + g * T::W, T::mul(acc[r][g], vs));
 }
 
@@ -117,34 +117,34 @@ inline void pv_tile(float* const* o, bool accumulate, const float* const* p, con
                     int64_t ldv, int64_t j0, int64_t j_common, const int64_t* j_end, int64_t d0) {
   using V = typename T::V;
   V acc[NR][C];
-  #pragma GCC unroll 16
+#pragma GCC unroll 16
   for (int r = 0; r < NR; ++r)
-    #pragma GCC unroll 16
+#pragma GCC unroll 16
     for (int c = 0; c < C; ++c) acc[r][c] = accumulate ? T::load(o[r] + d0 + c * T::W) : T::zero();
   for (int64_t j = j0; j < j_common; ++j) {
     const float* vj = v + j * ldv + d0;
     V vv[C];
-    #pragma GCC unroll 16
+#pragma GCC unroll 16
     for (int c = 0; c < C; ++c) vv[c] = T::load(vj + c * T::W);
-    #pragma GCC unroll 16
+#pragma GCC unroll 16
     for (int r = 0; r < NR; ++r) {
       const V pv = T::splat(p[r][j - j0]);
-      #pragma GCC unroll 16
+#pragma GCC unroll 16
       for (int c = 0; c < C; ++c) acc[r][c] = T::fmadd(pv, vv[c], acc[r][c]);
     }
   }
-  #pragma GCC unroll 16
+#pragma GCC unroll 16
   for (int r = 0; r < NR; ++r) {
     for (int64_t j = j_common; j < j_end[r]; ++j) {
       const V pv = T::splat(p[r][j - j0]);
       const float* vj = v + j * ldv + d0;
-      #pragma GCC unroll 16
+#pragma GCC unroll 16
       for (int c = 0; c < C; ++c) acc[r][c] = T::fmadd(pv, T::load(vj + c * T::W), acc[r][c]);
     }
   }
-  #pragma GCC unroll 16
+#pragma GCC unroll 16
   for (int r = 0; r < NR; ++r)
-    #pragma GCC unroll 16
+#pragma GCC unroll 16
     for (int c = 0; c < C; ++c) T::store(o[r] + d0 + c * T::W, acc[r][c]);
 }
 
