@@ -1,5 +1,8 @@
 // Multi-scale deformable attention and BEV sampling at the full model's shapes, every variant this
-// machine runs (the scalar reference included, for the speed-up), 1 and 2 threads:
+// machine runs (the scalar reference included, for the speed-up), 1 and 2 threads. `*_scalar` is the
+// library's reference as built (GCC vectorises parts of it for the baseline ISA at -O2);
+// `*_scalar_novec` is the same source built with the auto-vectoriser off (plain scalar code).
+// Inputs are 64-byte aligned like the runtime's arena tensors.
 //   spatial cross-attention  16384 BEV queries, 8 cameras (each query seen by 1-2 of them), 8 heads
 //                            x 32, 3 levels of 32x88, 16x44, 8x22 (VoVNet strides 8/16/32 of
 //                            256x704), 8 points over 4 pillar anchors
@@ -19,6 +22,7 @@
 #include <memory>
 #include <random>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "bench/bench_util.h"
@@ -27,19 +31,27 @@
 #include "kernels/msda/msda.h"
 #include "kernels/registry.h"
 
+namespace dvr {
+// The scalar references built without auto-vectorisation (bench/CMakeLists.txt: dvr_bench_novec).
+void msda_scalar_novec(const MsdaArgs& args, ThreadSlice ts);
+void msda_cameras_scalar_novec(const MsdaCamerasArgs& args, ThreadSlice ts);
+void bev_sample_scalar_novec(const BevSampleArgs& args, ThreadSlice ts);
+void bev_sample_table_scalar_novec(const BevSampleTableArgs& args, ThreadSlice ts);
+}  // namespace dvr
+
 namespace dvr::bench {
 namespace {
 
 constexpr int32_t kHeads = 8, kHeadDim = 32, kBev = 128, kBevChannels = 256;
 
-void fill_uniform(std::vector<float>& v, float lo, float hi, uint32_t seed) {
+void fill_uniform(AlignedVector<float>& v, float lo, float hi, uint32_t seed) {
   std::mt19937 rng(seed);
   std::uniform_real_distribution<float> d(lo, hi);
   for (float& f : v) f = d(rng);
 }
 
 // Attention weights: positive, summing to 1 over each (query, head)'s samples.
-void fill_weights(std::vector<float>& w, int64_t per_head, uint32_t seed) {
+void fill_weights(AlignedVector<float>& w, int64_t per_head, uint32_t seed) {
   fill_uniform(w, 0.1f, 1.0f, seed);
   for (size_t i = 0; i < w.size(); i += per_head) {
     float s = 0.0f;
@@ -63,7 +75,7 @@ int64_t inside_corners(float u, float v, const MsdaLevel& lv) {
 
 struct CamerasData {
   std::vector<MsdaLevel> levels;
-  std::vector<float> value, offsets, weights, out;
+  AlignedVector<float> value, offsets, weights, out;
   std::vector<int32_t> query_begin, pair_camera;
   std::vector<float> pair_ref;
   MsdaCamerasArgs args;
@@ -153,7 +165,7 @@ const CamerasData& cameras_data() {
 
 struct PlainData {
   std::vector<MsdaLevel> levels;
-  std::vector<float> value, locations, weights, out;
+  AlignedVector<float> value, locations, weights, out;
   MsdaArgs args;
   int64_t samples = 0, bytes = 0;
 };
@@ -172,7 +184,7 @@ const PlainData& plain_data(int64_t queries) {
   p.value.resize(static_cast<size_t>(kBev) * kBev * ldv);
   fill_uniform(p.value, -1.0f, 1.0f, 4);
   p.locations.resize(queries * kHeads * P * 2);
-  std::vector<float> jitter(p.locations.size());
+  AlignedVector<float> jitter(p.locations.size());
   fill_uniform(jitter, -4.0f / kBev, 4.0f / kBev, 5);
   std::mt19937 rng(6);
   std::uniform_real_distribution<float> anywhere(0.0f, 1.0f);
@@ -214,7 +226,7 @@ const PlainData& plain_data(int64_t queries) {
 }
 
 struct BevData {
-  std::vector<float> bev, xy, out;
+  AlignedVector<float> bev, xy, out;
   std::vector<BevSampleTableEntry> table;
   int64_t points = 0, bytes = 0;
   bool real_vocabulary = false;
@@ -256,7 +268,8 @@ const BevData& bev_data() {
   d->points = trajectories * poses;
   d->bev.resize(static_cast<size_t>(kBev) * kBev * kBevChannels);
   fill_uniform(d->bev, -1.0f, 1.0f, 8);
-  d->xy = read_vocabulary_xy();
+  const std::vector<float> vocabulary = read_vocabulary_xy();
+  d->xy.assign(vocabulary.begin(), vocabulary.end());
   d->real_vocabulary = !d->xy.empty();
   std::mt19937 rng(9);
   std::uniform_real_distribution<float> speed(0.0f, 20.0f), curvature(-0.15f, 0.15f);
@@ -290,10 +303,9 @@ void set_counters(benchmark::State& state, int64_t samples, int64_t bytes, int t
   set_rate_counters(state, static_cast<double>(bytes), "GB/s", Peak::mem_bandwidth, threads);
 }
 
-void BM_msda_cameras(benchmark::State& state, const KernelVariant* kv, int threads) {
+void BM_msda_cameras(benchmark::State& state, MsdaCamerasFn fn, int threads) {
   const CamerasData& d = cameras_data();
   measured_peak(Peak::mem_bandwidth, threads);
-  const MsdaCamerasFn fn = kv->as<MsdaCamerasFn>();
   for (auto _ : state) {
     run_parallel(threads, [&](ThreadSlice ts) { fn(d.args, ts); });
     benchmark::ClobberMemory();
@@ -303,10 +315,9 @@ void BM_msda_cameras(benchmark::State& state, const KernelVariant* kv, int threa
                                                  (d.query_begin.size() - 1)));
 }
 
-void BM_msda(benchmark::State& state, const KernelVariant* kv, int64_t queries, int threads) {
+void BM_msda(benchmark::State& state, MsdaFn fn, int64_t queries, int threads) {
   const PlainData& d = plain_data(queries);
   measured_peak(Peak::mem_bandwidth, threads);
-  const MsdaFn fn = kv->as<MsdaFn>();
   for (auto _ : state) {
     run_parallel(threads, [&](ThreadSlice ts) { fn(d.args, ts); });
     benchmark::ClobberMemory();
@@ -314,7 +325,7 @@ void BM_msda(benchmark::State& state, const KernelVariant* kv, int64_t queries, 
   set_counters(state, d.samples, d.bytes, threads);
 }
 
-void BM_bev_sample_table(benchmark::State& state, const KernelVariant* kv, int threads) {
+void BM_bev_sample_table(benchmark::State& state, BevSampleTableFn fn, int threads) {
   BevData& d = const_cast<BevData&>(bev_data());
   measured_peak(Peak::mem_bandwidth, threads);
   BevSampleTableArgs a;
@@ -324,7 +335,6 @@ void BM_bev_sample_table(benchmark::State& state, const KernelVariant* kv, int t
   a.table = d.table.data();
   a.out = d.out.data();
   a.ldo = kBevChannels;
-  const BevSampleTableFn fn = kv->as<BevSampleTableFn>();
   for (auto _ : state) {
     run_parallel(threads, [&](ThreadSlice ts) { fn(a, ts); });
     benchmark::ClobberMemory();
@@ -333,7 +343,7 @@ void BM_bev_sample_table(benchmark::State& state, const KernelVariant* kv, int t
   state.SetLabel(d.real_vocabulary ? "real vocabulary" : "generated vocabulary");
 }
 
-void BM_bev_sample(benchmark::State& state, const KernelVariant* kv, int threads) {
+void BM_bev_sample(benchmark::State& state, BevSampleFn fn, int threads) {
   BevData& d = const_cast<BevData&>(bev_data());
   measured_peak(Peak::mem_bandwidth, threads);
   BevSampleArgs a;
@@ -346,7 +356,6 @@ void BM_bev_sample(benchmark::State& state, const KernelVariant* kv, int threads
   a.xy = d.xy.data();
   a.out = d.out.data();
   a.ldo = kBevChannels;
-  const BevSampleFn fn = kv->as<BevSampleFn>();
   for (auto _ : state) {
     run_parallel(threads, [&](ThreadSlice ts) { fn(a, ts); });
     benchmark::ClobberMemory();
@@ -355,45 +364,47 @@ void BM_bev_sample(benchmark::State& state, const KernelVariant* kv, int threads
   state.SetLabel(d.real_vocabulary ? "real vocabulary" : "generated vocabulary");
 }
 
-std::vector<const KernelVariant*> host_variants(const char* op) {
-  std::vector<const KernelVariant*> out;
+// The exact variants of `op` this machine runs, then the scalar reference built without
+// auto-vectorisation (`novec`), as (name, function).
+template <class Fn>
+std::vector<std::pair<std::string, Fn>> host_variants(const char* op, Fn novec) {
+  std::vector<std::pair<std::string, Fn>> out;
   for (const KernelVariant& kv : all_kernel_variants()) {
     if (std::string(kv.op) == op && kv.profile == Profile::exact &&
         supports_level(host_cpu_features(), kv.level)) {
-      out.push_back(&kv);
+      out.emplace_back(kv.name, kv.as<Fn>());
     }
   }
+  out.emplace_back(std::string(op) + "_scalar_novec", novec);
   return out;
 }
 
 const bool registered = [] {
   for (int threads : {1, 2}) {
     const std::string t = "/threads:" + std::to_string(threads);
-    for (const KernelVariant* kv : host_variants("msda_cameras")) {
-      benchmark::RegisterBenchmark((std::string("BM_sca_") + kv->name + t).c_str(), BM_msda_cameras,
-                                   kv, threads)
+    for (const auto& [name, fn] : host_variants("msda_cameras", &msda_cameras_scalar_novec)) {
+      benchmark::RegisterBenchmark(("BM_sca_" + name + t).c_str(), BM_msda_cameras, fn, threads)
           ->UseRealTime()
           ->Unit(benchmark::kMillisecond);
     }
-    for (const KernelVariant* kv : host_variants("msda")) {
-      benchmark::RegisterBenchmark((std::string("BM_bev_self_") + kv->name + t).c_str(), BM_msda,
-                                   kv, int64_t{kBev * kBev}, threads)
+    for (const auto& [name, fn] : host_variants("msda", &msda_scalar_novec)) {
+      benchmark::RegisterBenchmark(("BM_bev_self_" + name + t).c_str(), BM_msda, fn,
+                                   int64_t{kBev * kBev}, threads)
           ->UseRealTime()
           ->Unit(benchmark::kMillisecond);
-      benchmark::RegisterBenchmark((std::string("BM_agent_") + kv->name + t).c_str(), BM_msda, kv,
-                                   int64_t{32}, threads)
+      benchmark::RegisterBenchmark(("BM_agent_" + name + t).c_str(), BM_msda, fn, int64_t{32},
+                                   threads)
           ->UseRealTime()
           ->Unit(benchmark::kMicrosecond);
     }
-    for (const KernelVariant* kv : host_variants("bev_sample_table")) {
-      benchmark::RegisterBenchmark((std::string("BM_vocab_") + kv->name + t).c_str(),
-                                   BM_bev_sample_table, kv, threads)
+    for (const auto& [name, fn] : host_variants("bev_sample_table", &bev_sample_table_scalar_novec)) {
+      benchmark::RegisterBenchmark(("BM_vocab_" + name + t).c_str(), BM_bev_sample_table, fn,
+                                   threads)
           ->UseRealTime()
           ->Unit(benchmark::kMillisecond);
     }
-    for (const KernelVariant* kv : host_variants("bev_sample")) {
-      benchmark::RegisterBenchmark((std::string("BM_vocab_") + kv->name + t).c_str(), BM_bev_sample,
-                                   kv, threads)
+    for (const auto& [name, fn] : host_variants("bev_sample", &bev_sample_scalar_novec)) {
+      benchmark::RegisterBenchmark(("BM_vocab_" + name + t).c_str(), BM_bev_sample, fn, threads)
           ->UseRealTime()
           ->Unit(benchmark::kMillisecond);
     }

@@ -11,7 +11,11 @@
 // kernels in OpenMP regions and should register with ->UseRealTime().
 #include <benchmark/benchmark.h>
 
+#include <cstddef>
+#include <cstdlib>
 #include <functional>
+#include <new>
+#include <vector>
 
 #include "kernels/core/level.h"
 #include "kernels/core/slice.h"
@@ -52,5 +56,33 @@ void run_parallel(int threads, const std::function<void(dvr::ThreadSlice)>& fn);
 // * 100 (omitted when the peak is not available here).
 void set_rate_counters(benchmark::State& state, double work_per_iter, const char* unit, Peak peak,
                        int threads);
+
+// Allocator of 64-byte aligned storage: benchmark inputs laid out like the tensors of the runtime's
+// arena (64-byte aligned, runtime/session.cpp), so that a row that starts a cache line in the model
+// starts one in the benchmark too (std::vector's heap blocks are only 16-byte aligned).
+template <class T>
+struct Align64 {
+  using value_type = T;
+  Align64() = default;
+  template <class U>
+  Align64(const Align64<U>&) {}
+  T* allocate(std::size_t n) {
+    const std::size_t bytes = (n * sizeof(T) + 63) / 64 * 64;
+    void* p = std::aligned_alloc(64, bytes ? bytes : 64);
+    if (!p) throw std::bad_alloc();
+    return static_cast<T*>(p);
+  }
+  void deallocate(T* p, std::size_t) { std::free(p); }
+  template <class U>
+  bool operator==(const Align64<U>&) const {
+    return true;
+  }
+  template <class U>
+  bool operator!=(const Align64<U>&) const {
+    return false;
+  }
+};
+template <class T>
+using AlignedVector = std::vector<T, Align64<T>>;
 
 }  // namespace dvr::bench
