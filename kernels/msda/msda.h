@@ -20,7 +20,7 @@
 // Head dim D: a multiple of 8 from 8 to 64 (design point 32; the tiny model uses 16).
 // Limits: levels <= kMsdaMaxLevels, levels * points <= kMsdaMaxSamplesPerHead, and the value map
 // of one camera spans fewer than 2^31 floats (rows * ldv < 2^31; the SIMD variants keep corner
-// offsets in 32 bits). The SIMD variants keep per-call tables on the stack (about 16 KiB).
+// offsets in 32 bits). The SIMD variants keep per-call tables on the stack (about 24 KiB).
 //
 // Canonical order (exact profile), per output (q, h) and channel c:
 //   acc = +0.0f

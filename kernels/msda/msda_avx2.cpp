@@ -106,8 +106,16 @@ void build_taps(const LevelTable& lt, const Item& it, TapTable* t) {
     load_uv(it.loc + 2 * j, count, &u, &v);
     if (it.ref) {
       const __m256i a2 = load_i32(lt.anchor2 + j);
-      u = _mm256_add_ps(_mm256_i32gather_ps(it.ref, a2, 4), u);
-      v = _mm256_add_ps(_mm256_i32gather_ps(it.ref + 1, a2, 4), v);
+      if (lt.anchors <= 4) {
+        // The pair's anchors fit one register: permutes instead of gathers.
+        const __m256 ref = _mm256_maskload_ps(it.ref, lanes_below(2 * lt.anchors));
+        u = _mm256_add_ps(_mm256_permutevar8x32_ps(ref, a2), u);
+        v = _mm256_add_ps(_mm256_permutevar8x32_ps(ref, _mm256_add_epi32(a2, _mm256_set1_epi32(1))),
+                          v);
+      } else {
+        u = _mm256_add_ps(_mm256_i32gather_ps(it.ref, a2, 4), u);
+        v = _mm256_add_ps(_mm256_i32gather_ps(it.ref + 1, a2, 4), v);
+      }
     }
     taps8(lt, j, u, v, load_partial(it.weights + j, count), t);
   }
@@ -191,7 +199,7 @@ struct Run {
 
 void msda_avx2(const MsdaArgs& a, ThreadSlice ts) {
   LevelTable lt;
-  fill_level_table(a.level, a.heads, a.levels, a.points, 0, a.ldv, &lt);
+  fill_level_table(a.level, a.heads, a.head_dim, a.levels, a.points, 0, a.ldv, &lt);
   const Range qs = split_range(a.queries, ts);
   with_head_dim<Run>(a.head_dim, lt, a.ldv,
                      PlainCursor{&a, qs.begin, qs.end, lt.per_head, lt.heads_per_item});
@@ -199,7 +207,7 @@ void msda_avx2(const MsdaArgs& a, ThreadSlice ts) {
 
 void msda_cameras_avx2(const MsdaCamerasArgs& a, ThreadSlice ts) {
   LevelTable lt;
-  fill_level_table(a.level, a.heads, a.levels, a.points, a.pairs.anchors, a.ldv, &lt);
+  fill_level_table(a.level, a.heads, a.head_dim, a.levels, a.points, a.pairs.anchors, a.ldv, &lt);
   const Range qs = msda_cameras_query_range(a.pairs, ts);
   zero_unseen_rows(a, qs);
   with_head_dim<Run>(a.head_dim, lt, a.ldv, CamerasCursor(&a, qs, lt));

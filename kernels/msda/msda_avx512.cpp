@@ -1,7 +1,11 @@
-// AVX-512 variant, the structure of the AVX2 one with 16 lanes: the taps of an item's samples are
-// computed 16 at a time (the canonical tap formula, lane by lane, tails under a mask), then each
-// head's samples are accumulated with lanes over its channels: ceil(D / 16) accumulators (the last
-// one half used when D % 16 = 8), samples in order, corners in canonical order.
+// AVX-512 variant, the walk of the AVX2 one with 16 lanes: the taps of an item's samples are
+// computed 16 at a time (the canonical tap formula, lane by lane, tails under a mask) into a table of
+// corner weights and corner pointers, then each head's samples are accumulated with lanes over its
+// channels: ceil(D / 16) accumulators (the last one half used when D % 16 = 8), samples in order,
+// corners in canonical order. Unlike the AVX2 variant the accumulation has no branch: a corner
+// outside the map points at kZeroRow with weight -0.0f, which leaves the sum unchanged bit for bit
+// (msda_walk.h), and up to 8 heads' chains are interleaved. Measured on Zen 5, this was faster here
+// and slower in the AVX2 variant (which has half the registers and keeps the per-sample branch).
 #include <immintrin.h>
 
 #include "kernels/msda/msda.h"
@@ -15,16 +19,34 @@ namespace dvr {
 
 namespace {
 
+// The taps of one item, per corner k: the weight and where the corner's channels are (-0.0f and
+// kZeroRow for a corner outside the map, msda_walk.h).
 struct TapTable {
   alignas(64) float w[4][kItemPad];
-  alignas(64) int32_t off0[kItemPad], off1[kItemPad], inside[kItemPad];
+  alignas(64) const float* ptr[4][kItemPad];
 };
 
 inline __m512i load_i32(const int32_t* p) { return _mm512_load_si512(p); }
-inline void store_i32(int32_t* p, __m512i v) { _mm512_store_si512(p, v); }
 
 // Taps of samples j .. j + 15 (the canonical formula of bilinear.h, lane by lane).
-inline void taps16(const LevelTable& lt, int j, __m512 u, __m512 v, __m512 a, TapTable* t) {
+// Corner k of samples j .. j + 15: its weights (-0.0f where outside) and pointers.
+inline void store_corner(TapTable* t, int k, int j, __mmask16 in, __m512 w, __m512i off,
+                         __m512i base) {
+  const __m512i zero = _mm512_set1_epi64(reinterpret_cast<intptr_t>(kZeroRow));
+  _mm512_store_ps(t->w[k] + j, _mm512_mask_blend_ps(in, _mm512_set1_ps(-0.0f), w));
+  const __m512i lo = _mm512_cvtepi32_epi64(_mm512_castsi512_si256(off));
+  const __m512i hi = _mm512_cvtepi32_epi64(_mm512_extracti64x4_epi64(off, 1));
+  __m512i* p = reinterpret_cast<__m512i*>(t->ptr[k] + j);
+  _mm512_store_si512(p, _mm512_mask_blend_epi64(static_cast<__mmask8>(in), zero,
+                                                _mm512_add_epi64(base, _mm512_slli_epi64(lo, 2))));
+  _mm512_store_si512(p + 1, _mm512_mask_blend_epi64(static_cast<__mmask8>(in >> 8), zero,
+                                                    _mm512_add_epi64(base, _mm512_slli_epi64(hi, 2))));
+}
+
+// Taps of samples j .. j + 15 (the canonical formula of bilinear.h, lane by lane); value is the
+// item's first head's channels of pixel row 0.
+inline void taps16(const LevelTable& lt, int j, __m512 u, __m512 v, __m512 a, const float* value,
+                   TapTable* t) {
   __m512 x = _mm512_fmadd_ps(u, _mm512_load_ps(lt.width + j), _mm512_set1_ps(-0.5f));
   __m512 y = _mm512_fmadd_ps(v, _mm512_load_ps(lt.height + j), _mm512_set1_ps(-0.5f));
   const __m512 lo = _mm512_set1_ps(-2.0f);
@@ -40,11 +62,6 @@ inline void taps16(const LevelTable& lt, int j, __m512 u, __m512 v, __m512 a, Ta
   const __m512 one = _mm512_set1_ps(1.0f);
   const __m512 gx = _mm512_sub_ps(one, fx), gy = _mm512_sub_ps(one, fy);
   const __m512 ay0 = _mm512_mul_ps(a, gy), ay1 = _mm512_mul_ps(a, fy);
-  _mm512_store_ps(t->w[0] + j, _mm512_mul_ps(ay0, gx));
-  _mm512_store_ps(t->w[1] + j, _mm512_mul_ps(ay0, fx));
-  _mm512_store_ps(t->w[2] + j, _mm512_mul_ps(ay1, gx));
-  _mm512_store_ps(t->w[3] + j, _mm512_mul_ps(ay1, fx));
-
   const __m512i ix = _mm512_cvttps_epi32(xf), iy = _mm512_cvttps_epi32(yf);
   const __m512i w = load_i32(lt.width_i + j), h = load_i32(lt.height_i + j);
   const __m512i m1 = _mm512_set1_epi32(-1), m2 = _mm512_set1_epi32(-2);
@@ -54,23 +71,26 @@ inline void taps16(const LevelTable& lt, int j, __m512 u, __m512 v, __m512 a, Ta
   const __mmask16 cy0 = _mm512_cmpgt_epi32_mask(iy, m1) & _mm512_cmpgt_epi32_mask(h, iy);
   const __mmask16 cy1 =
       _mm512_cmpgt_epi32_mask(iy, m2) & _mm512_cmpgt_epi32_mask(_mm512_add_epi32(h, m1), iy);
-  __m512i inside = _mm512_maskz_mov_epi32(cy0 & cx0, _mm512_set1_epi32(1));
-  inside = _mm512_mask_or_epi32(inside, cy0 & cx1, inside, _mm512_set1_epi32(2));
-  inside = _mm512_mask_or_epi32(inside, cy1 & cx0, inside, _mm512_set1_epi32(4));
-  inside = _mm512_mask_or_epi32(inside, cy1 & cx1, inside, _mm512_set1_epi32(8));
-  store_i32(t->inside + j, inside);
 
+  // Offsets in floats from the item's value pointer: (start + y0 * W + x0) * ldv + head channels.
   const __m512i row0 =
       _mm512_add_epi32(load_i32(lt.start + j), _mm512_add_epi32(_mm512_mullo_epi32(iy, w), ix));
-  const __m512i ldv = _mm512_set1_epi32(lt.ldv);
-  store_i32(t->off0 + j, _mm512_mullo_epi32(row0, ldv));
-  store_i32(t->off1 + j, _mm512_mullo_epi32(_mm512_add_epi32(row0, w), ldv));
+  const __m512i ldv = _mm512_set1_epi32(lt.ldv), head = load_i32(lt.head_off + j);
+  const __m512i o0 = _mm512_add_epi32(_mm512_mullo_epi32(row0, ldv), head);
+  const __m512i o1 = _mm512_add_epi32(_mm512_mullo_epi32(_mm512_add_epi32(row0, w), ldv), head);
+  const __m512i base = _mm512_set1_epi64(reinterpret_cast<intptr_t>(value));
+  store_corner(t, 0, j, cy0 & cx0, _mm512_mul_ps(ay0, gx), o0, base);
+  store_corner(t, 1, j, cy0 & cx1, _mm512_mul_ps(ay0, fx), _mm512_add_epi32(o0, ldv), base);
+  store_corner(t, 2, j, cy1 & cx0, _mm512_mul_ps(ay1, gx), o1, base);
+  store_corner(t, 3, j, cy1 & cx1, _mm512_mul_ps(ay1, fx), _mm512_add_epi32(o1, ldv), base);
 }
 
 void build_taps(const LevelTable& lt, const Item& it, TapTable* t) {
   const int n = it.heads * lt.per_head;
   const __m512i even = _mm512_setr_epi32(0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30);
   const __m512i odd = _mm512_add_epi32(even, _mm512_set1_epi32(1));
+  const __mmask16 ref_lanes =
+      static_cast<__mmask16>(lt.anchors <= 8 ? (1u << (2 * lt.anchors)) - 1 : 0);
   for (int j = 0; j < n; j += 16) {
     const int count = n - j;
     __m512 lo, hi, a;
@@ -89,10 +109,18 @@ void build_taps(const LevelTable& lt, const Item& it, TapTable* t) {
     __m512 v = _mm512_permutex2var_ps(lo, odd, hi);
     if (it.ref) {
       const __m512i a2 = load_i32(lt.anchor2 + j);
-      u = _mm512_add_ps(_mm512_i32gather_ps(a2, it.ref, 4), u);
-      v = _mm512_add_ps(_mm512_i32gather_ps(a2, it.ref + 1, 4), v);
+      if (lt.anchors <= 8) {
+        // The pair's anchors fit one register: permutes instead of gathers.
+        const __m512 ref = _mm512_maskz_loadu_ps(ref_lanes, it.ref);
+        u = _mm512_add_ps(_mm512_permutexvar_ps(a2, ref), u);
+        v = _mm512_add_ps(_mm512_permutexvar_ps(_mm512_add_epi32(a2, _mm512_set1_epi32(1)), ref),
+                          v);
+      } else {
+        u = _mm512_add_ps(_mm512_i32gather_ps(a2, it.ref, 4), u);
+        v = _mm512_add_ps(_mm512_i32gather_ps(a2, it.ref + 1, 4), v);
+      }
     }
-    taps16(lt, j, u, v, a, t);
+    taps16(lt, j, u, v, a, it.value, t);
   }
 }
 
@@ -119,31 +147,12 @@ inline void fma_corner(__m512 w, const float* px, __m512* acc) {
   for (int i = 0; i < C::kVectors; ++i) acc[i] = _mm512_fmadd_ps(w, C::load(px, i), acc[i]);
 }
 
-// acc += sample s, corners in canonical order.
-template <int NV>
-inline void accumulate_sample(const TapTable& t, int s, const float* hv, int64_t ldv, __m512* acc) {
-  const int32_t inside = t.inside[s];
-  if (inside == 0) return;
-  const int64_t o0 = t.off0[s], o1 = t.off1[s];
-  if (inside == 15) {
-    fma_corner<NV>(_mm512_set1_ps(t.w[0][s]), hv + o0, acc);
-    fma_corner<NV>(_mm512_set1_ps(t.w[1][s]), hv + (o0 + ldv), acc);
-    fma_corner<NV>(_mm512_set1_ps(t.w[2][s]), hv + o1, acc);
-    fma_corner<NV>(_mm512_set1_ps(t.w[3][s]), hv + (o1 + ldv), acc);
-  } else {
-    if (inside & 1) fma_corner<NV>(_mm512_set1_ps(t.w[0][s]), hv + o0, acc);
-    if (inside & 2) fma_corner<NV>(_mm512_set1_ps(t.w[1][s]), hv + (o0 + ldv), acc);
-    if (inside & 4) fma_corner<NV>(_mm512_set1_ps(t.w[2][s]), hv + o1, acc);
-    if (inside & 8) fma_corner<NV>(_mm512_set1_ps(t.w[3][s]), hv + (o1 + ldv), acc);
-  }
-}
-
-// Heads h .. h + G - 1 of the item: each head's output (or running sum) += its samples in order.
-// The G heads' sums are independent chains interleaved sample by sample, which hides the FMA
-// latency of one chain (4 corners x 4 cycles per sample) without changing any head's order.
+// Heads h .. h + G - 1 of the item: each head's output (or running sum) += its samples in order,
+// corners in canonical order (those outside add -0.0f * 0). The G heads' sums are independent
+// chains interleaved sample by sample, which hides the FMA latency of one chain (4 corners x 4
+// cycles per sample) and the loads' latency without changing any head's order.
 template <int NV, int G>
-inline void accumulate_heads(const LevelTable& lt, const TapTable& t, const Item& it, int h,
-                             int64_t ldv) {
+inline void accumulate_heads(const TapTable& t, const Item& it, int h, int per_head) {
   using C = Channels<NV>;
   __m512 acc[G][C::kVectors];
   for (int g = 0; g < G; ++g) {
@@ -151,10 +160,13 @@ inline void accumulate_heads(const LevelTable& lt, const TapTable& t, const Item
     for (int i = 0; i < C::kVectors; ++i)
       acc[g][i] = it.first ? _mm512_setzero_ps() : C::load(out, i);
   }
-  for (int s = 0; s < lt.per_head; ++s) {
-#pragma GCC unroll 4
+  const int j0 = h * per_head;
+  for (int s = 0; s < per_head; ++s) {
+#pragma GCC unroll 8
     for (int g = 0; g < G; ++g) {
-      accumulate_sample<NV>(t, (h + g) * lt.per_head + s, it.value + (h + g) * 8 * NV, ldv, acc[g]);
+      const int j = j0 + g * per_head + s;
+#pragma GCC unroll 4
+      for (int k = 0; k < 4; ++k) fma_corner<NV>(_mm512_set1_ps(t.w[k][j]), t.ptr[k][j], acc[g]);
     }
   }
   for (int g = 0; g < G; ++g) {
@@ -167,25 +179,32 @@ inline void accumulate_heads(const LevelTable& lt, const TapTable& t, const Item
   }
 }
 
-// About 8 accumulator registers of the 32.
+// The item's heads from h on, in groups of G, G / 2, ..., 1.
+template <int NV, int G>
+inline void accumulate_rest(const TapTable& t, const Item& it, int h, int per_head) {
+  if constexpr (G >= 1) {
+    for (; h + G <= it.heads; h += G) accumulate_heads<NV, G>(t, it, h, per_head);
+    accumulate_rest<NV, G / 2>(t, it, h, per_head);
+  }
+}
+
+// About 16 accumulator registers of the 32.
 template <int NV>
-void accumulate_item(const LevelTable& lt, const TapTable& t, const Item& it, int64_t ldv) {
+void accumulate_item(const LevelTable& lt, const TapTable& t, const Item& it) {
   constexpr int kVectors = Channels<NV>::kVectors;
-  constexpr int G = kVectors >= 4 ? 2 : 4;
-  int h = 0;
-  for (; h + G <= it.heads; h += G) accumulate_heads<NV, G>(lt, t, it, h, ldv);
-  for (; h < it.heads; ++h) accumulate_heads<NV, 1>(lt, t, it, h, ldv);
+  constexpr int G = kVectors >= 4 ? 4 : kVectors >= 2 ? 8 : 8;
+  accumulate_rest<NV, G>(t, it, 0, lt.per_head);
 }
 
 template <int NV>
 struct Run {
   template <class Cursor>
-  static void items(const LevelTable& lt, int64_t ldv, Cursor cursor) {
+  static void items(const LevelTable& lt, Cursor cursor) {
     TapTable taps;
     for (; cursor.valid(); cursor.advance()) {
       const Item it = cursor.item();
       build_taps(lt, it, &taps);
-      accumulate_item<NV>(lt, taps, it, ldv);
+      accumulate_item<NV>(lt, taps, it);
     }
   }
 };
@@ -194,18 +213,18 @@ struct Run {
 
 void msda_avx512(const MsdaArgs& a, ThreadSlice ts) {
   LevelTable lt;
-  fill_level_table(a.level, a.heads, a.levels, a.points, 0, a.ldv, &lt);
+  fill_level_table(a.level, a.heads, a.head_dim, a.levels, a.points, 0, a.ldv, &lt);
   const Range qs = split_range(a.queries, ts);
-  with_head_dim<Run>(a.head_dim, lt, a.ldv,
+  with_head_dim<Run>(a.head_dim, lt,
                      PlainCursor{&a, qs.begin, qs.end, lt.per_head, lt.heads_per_item});
 }
 
 void msda_cameras_avx512(const MsdaCamerasArgs& a, ThreadSlice ts) {
   LevelTable lt;
-  fill_level_table(a.level, a.heads, a.levels, a.points, a.pairs.anchors, a.ldv, &lt);
+  fill_level_table(a.level, a.heads, a.head_dim, a.levels, a.points, a.pairs.anchors, a.ldv, &lt);
   const Range qs = msda_cameras_query_range(a.pairs, ts);
   zero_unseen_rows(a, qs);
-  with_head_dim<Run>(a.head_dim, lt, a.ldv, CamerasCursor(&a, qs, lt));
+  with_head_dim<Run>(a.head_dim, lt, CamerasCursor(&a, qs, lt));
 }
 
 }  // namespace dvr

@@ -173,7 +173,7 @@ struct Run {
 
 void msda_neon(const MsdaArgs& a, ThreadSlice ts) {
   LevelTable lt;
-  fill_level_table(a.level, a.heads, a.levels, a.points, 0, a.ldv, &lt);
+  fill_level_table(a.level, a.heads, a.head_dim, a.levels, a.points, 0, a.ldv, &lt);
   const Range qs = split_range(a.queries, ts);
   with_head_dim<Run>(a.head_dim, lt, a.ldv,
                      PlainCursor{&a, qs.begin, qs.end, lt.per_head, lt.heads_per_item});
@@ -181,7 +181,7 @@ void msda_neon(const MsdaArgs& a, ThreadSlice ts) {
 
 void msda_cameras_neon(const MsdaCamerasArgs& a, ThreadSlice ts) {
   LevelTable lt;
-  fill_level_table(a.level, a.heads, a.levels, a.points, a.pairs.anchors, a.ldv, &lt);
+  fill_level_table(a.level, a.heads, a.head_dim, a.levels, a.points, a.pairs.anchors, a.ldv, &lt);
   const Range qs = msda_cameras_query_range(a.pairs, ts);
   zero_unseen_rows(a, qs);
   with_head_dim<Run>(a.head_dim, lt, a.ldv, CamerasCursor(&a, qs, lt));

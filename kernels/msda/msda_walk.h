@@ -15,22 +15,25 @@
 namespace dvr {
 namespace {
 
-constexpr int kMaxItemSamples = 256;            // the tables below take about 16 KiB of stack
+constexpr int kMaxItemSamples = 256;            // with the tap tables, about 24 KiB of stack
 constexpr int kItemPad = kMaxItemSamples + 16;  // whole vectors of up to 16 lanes
 
 // Per-sample level constants of an item.
 struct LevelTable {
   alignas(64) float width[kItemPad], height[kItemPad], width_hi[kItemPad], height_hi[kItemPad];
   alignas(64) int32_t width_i[kItemPad], height_i[kItemPad], start[kItemPad];
-  alignas(64) int32_t anchor2[kItemPad];  // 2 * (p % anchors), msda_cameras only
+  alignas(64) int32_t anchor2[kItemPad];   // 2 * (p % anchors), msda_cameras only
+  alignas(64) int32_t head_off[kItemPad];  // (j / (L * P)) * head_dim: the sample's head channels
   int per_head = 0;                       // L * P
   int heads_per_item = 0;
+  int anchors = 0;  // msda_cameras: pillar anchors per pair; 0 for msda
   int32_t ldv = 0;  // value row stride (rows * ldv < 2^31, msda.h)
 };
 
-void fill_level_table(const MsdaLevel* level, int32_t heads, int32_t levels, int32_t points,
-                      int32_t anchors, int64_t ldv, LevelTable* t) {
+void fill_level_table(const MsdaLevel* level, int32_t heads, int32_t head_dim, int32_t levels,
+                      int32_t points, int32_t anchors, int64_t ldv, LevelTable* t) {
   t->per_head = levels * points;
+  t->anchors = anchors;
   t->ldv = static_cast<int32_t>(ldv);
   t->heads_per_item = std::min(heads, kMaxItemSamples / t->per_head);
   const int n = t->heads_per_item * t->per_head;
@@ -45,8 +48,15 @@ void fill_level_table(const MsdaLevel* level, int32_t heads, int32_t levels, int
     t->height_i[j] = lv.height;
     t->start[j] = static_cast<int32_t>(lv.start);
     t->anchor2[j] = j < n && anchors > 0 ? 2 * ((jh % points) % anchors) : 0;
+    t->head_off[j] = j < n ? j / t->per_head * head_dim : 0;
   }
 }
+
+// Where the SIMD variants point a corner that lies outside the map, with the weight -0.0f:
+// fma(-0.0f, +0.0f, acc) = acc + (-0.0f) = acc exactly for every acc (+0, -0, NaN and infinities
+// included), so accumulating it is the same as skipping the corner, as the canonical order says,
+// and the accumulation needs no branch.
+alignas(64) const float kZeroRow[64] = {};
 
 struct Item {
   const float* loc = nullptr;      // [n][2]: locations (msda) or offsets (msda_cameras)

@@ -440,7 +440,8 @@ TEST(MsdaCameras, EveryVariantMatchesScalarBitForBit) {
   uint32_t seed = 200;
   int32_t cams = 1;
   for (const Shape& s : shapes()) {
-    for (int32_t anchors : {1, 2, 4}) {
+    // 8 anchors: the most one AVX-512 register holds; 9: the gather path of every variant.
+    for (int32_t anchors : {1, 2, 4, 8, 9}) {
       const CameraProblem pb(s, cams, anchors, seed++, true);
       cams = cams % 5 + 1;
       std::vector<float> expect = nan_buffer(s.queries * pb.ldo);
