@@ -41,13 +41,17 @@ inline __m256i avx2_column_mask(int cols) {
 
 // Register tile: 3 rows x 2 vectors (16 columns, one panel): 6 int32 block sums and 6 fp32 chains,
 // which with the weight vectors, a broadcast and the constants fit the 16 ymm registers.
+// Single-row tiles (GEMV) are 8 vectors wide: 64 columns, a whole work unit, so four weight panels
+// stream at once. Their speed is set by how many cache lines are in flight: measured on Zen 5 at
+// M = 1, the 64-column tile took 25-37 % less time than the 32-column one (two panels). Its eight
+// fp32 chains are spilled once per block, which costs little beside the block's weight loads.
 template <QWeightType T, bool kVnni>
 struct Avx2Tiles {
   static constexpr QWeightType kType = T;
   static constexpr int kVecCols = 8;
   static constexpr int kMR = 3;
   static constexpr int kNV = 2;
-  static constexpr int kGemvNV = 4;
+  static constexpr int kGemvNV = 8;
 
   template <int MR, int NV>
   static void tile(const Tile& t) {
@@ -94,11 +98,79 @@ struct Avx2Tiles {
     }
   }
 
+  // Single-row tiles (GEMV): each weight vector is loaded, used and dropped column vector by column
+  // vector, so only the sums, the broadcasts and a few temporaries are live. (The prefill order
+  // below keeps all NV weight vectors of a group live for the MR rows, which at MR = 1 and wide
+  // tiles spilled the block sums to the stack.)
+  template <int NV>
+  static inline void block_sums_row(const Tile& t, const uint8_t* x, int64_t nb, int64_t b,
+                                    __m256i (&isum)[1][NV]) {
+    if constexpr (T == QWeightType::q8_0) {
+      const __m256i start = kVnni ? _mm256_set1_epi32(-128 * load_i32(x + t.K + 4 * nb + 4 * b))
+                                  : _mm256_setzero_si256();
+      for (int v = 0; v < NV; ++v) isum[0][v] = start;
+#pragma GCC unroll 2
+      for (int g = 0; g < 8; ++g) {
+        const __m256i a = _mm256_set1_epi32(load_i32(x + 32 * b + 4 * g));
+        if constexpr (kVnni) {
+          const __m256i flip = _mm256_set1_epi8(static_cast<char>(0x80));
+          for (int v = 0; v < NV; ++v) {
+            const __m256i w = _mm256_xor_si256(
+                _mm256_loadu_si256(reinterpret_cast<const __m256i*>(t.wq[v] + 512 * b + 64 * g)),
+                flip);
+            isum[0][v] = dot_u8s8(isum[0][v], w, a);
+          }
+        } else {
+          const __m256i a_abs = _mm256_abs_epi8(a);
+          for (int v = 0; v < NV; ++v) {
+            const __m256i w =
+                _mm256_loadu_si256(reinterpret_cast<const __m256i*>(t.wq[v] + 512 * b + 64 * g));
+            const __m256i pairs = _mm256_maddubs_epi16(a_abs, _mm256_sign_epi8(w, a));
+            isum[0][v] = _mm256_add_epi32(isum[0][v], _mm256_madd_epi16(pairs, _mm256_set1_epi16(1)));
+          }
+        }
+      }
+    } else {
+      const __m256i low4 = _mm256_set1_epi8(0x0f);
+      const __m256i start = _mm256_set1_epi32(-8 * load_i32(x + t.K + 4 * nb + 4 * b));
+      __m256i part[NV];  // int16 partial sums (vpmaddubsw)
+      for (int v = 0; v < NV; ++v) {
+        isum[0][v] = start;
+        part[v] = _mm256_setzero_si256();
+      }
+#pragma GCC unroll 2
+      for (int c = 0; c < 4; ++c) {
+        const __m256i a_lo = _mm256_set1_epi32(load_i32(x + 32 * b + 4 * c));
+        const __m256i a_hi = _mm256_set1_epi32(load_i32(x + 32 * b + 16 + 4 * c));
+        for (int v = 0; v < NV; ++v) {
+          const __m256i raw =
+              _mm256_loadu_si256(reinterpret_cast<const __m256i*>(t.wq[v] + 256 * b + 64 * c));
+          const __m256i lo = _mm256_and_si256(raw, low4);
+          const __m256i hi = _mm256_and_si256(_mm256_srli_epi16(raw, 4), low4);
+          if constexpr (kVnni) {
+            isum[0][v] = dot_u8s8(isum[0][v], lo, a_lo);
+            isum[0][v] = dot_u8s8(isum[0][v], hi, a_hi);
+          } else {
+            part[v] = _mm256_add_epi16(part[v], _mm256_maddubs_epi16(lo, a_lo));
+            part[v] = _mm256_add_epi16(part[v], _mm256_maddubs_epi16(hi, a_hi));
+          }
+        }
+      }
+      if constexpr (!kVnni) {
+        for (int v = 0; v < NV; ++v)
+          isum[0][v] =
+              _mm256_add_epi32(isum[0][v], _mm256_madd_epi16(part[v], _mm256_set1_epi16(1)));
+      }
+    }
+  }
+
   // isum[r][v] = exact int32 block sums of block b for every (row, column) of the tile.
   template <int MR, int NV>
   static inline void block_sums(const Tile& t, const uint8_t* const* x, int64_t nb, int64_t b,
                                 __m256i (&isum)[MR][NV]) {
-    if constexpr (T == QWeightType::q8_0 && kVnni) {
+    if constexpr (MR == 1) {
+      block_sums_row<NV>(t, x[0], nb, b, isum);
+    } else if constexpr (T == QWeightType::q8_0 && kVnni) {
       const __m256i flip = _mm256_set1_epi8(static_cast<char>(0x80));
       for (int r = 0; r < MR; ++r) {
         const __m256i start = _mm256_set1_epi32(-128 * load_i32(x[r] + t.K + 4 * nb + 4 * b));

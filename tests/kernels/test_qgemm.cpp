@@ -469,10 +469,11 @@ struct Sweep {
 
 Sweep exactness_sweep() {
   // M: GEMV, tiny, every tail of the 4- and 6-row tiles, past one 96-row unit; N: tails of the
-  // 4/8/16-column vectors, 16-column panels and 64-column units; K: 1..3 blocks.
+  // 4/8/16-column vectors, 16-column panels and 64-column units (1..8 vectors of a 64-column
+  // single-row tile); K: 1..3 blocks.
   if (kEmulated) return {{1, 2, 3, 5, 7, 98}, {1, 5, 16, 19, 70}, {32, 96}};
   return {{1, 2, 3, 4, 5, 6, 7, 9, 13, 97, 129},
-          {1, 7, 8, 15, 16, 17, 33, 40, 64, 83, 130},
+          {1, 7, 8, 15, 16, 17, 33, 40, 47, 55, 64, 83, 130},
           {32, 64, 96}};
 }
 
