@@ -1,6 +1,6 @@
 // Multi-scale deformable attention and BEV sampling at the full model's shapes, every variant this
-// machine runs (the scalar reference included, for the speed-up), 1 and 2 threads. `*_scalar` is the
-// library's reference as built (GCC vectorises parts of it for the baseline ISA at -O2);
+// machine runs (the scalar reference included, for the speed-up), 1 and 2 threads. `*_scalar` is
+// the library's reference as built (GCC vectorises parts of it for the baseline ISA at -O2);
 // `*_scalar_novec` is the same source built with the auto-vectoriser off (plain scalar code).
 // Inputs are 64-byte aligned like the runtime's arena tensors.
 //   spatial cross-attention  16384 BEV queries, 8 cameras (each query seen by 1-2 of them), 8 heads
@@ -397,7 +397,8 @@ const bool registered = [] {
           ->UseRealTime()
           ->Unit(benchmark::kMicrosecond);
     }
-    for (const auto& [name, fn] : host_variants("bev_sample_table", &bev_sample_table_scalar_novec)) {
+    for (const auto& [name, fn] :
+         host_variants("bev_sample_table", &bev_sample_table_scalar_novec)) {
       benchmark::RegisterBenchmark(("BM_vocab_" + name + t).c_str(), BM_bev_sample_table, fn,
                                    threads)
           ->UseRealTime()

@@ -1,11 +1,12 @@
 // AVX-512 variant, the walk of the AVX2 one with 16 lanes: the taps of an item's samples are
-// computed 16 at a time (the canonical tap formula, lane by lane, tails under a mask) into a table of
-// corner weights and corner pointers, then each head's samples are accumulated with lanes over its
-// channels: ceil(D / 16) accumulators (the last one half used when D % 16 = 8), samples in order,
-// corners in canonical order. Unlike the AVX2 variant the accumulation has no branch: a corner
-// outside the map points at kZeroRow with weight -0.0f, which leaves the sum unchanged bit for bit
-// (msda_walk.h), and up to 8 heads' chains are interleaved. Measured on Zen 5, this was faster here
-// and slower in the AVX2 variant (which has half the registers and keeps the per-sample branch).
+// computed 16 at a time (the canonical tap formula, lane by lane, tails under a mask) into a table
+// of corner weights and corner pointers, then each head's samples are accumulated with lanes over
+// its channels: ceil(D / 16) accumulators (the last one half used when D % 16 = 8), samples in
+// order, corners in canonical order. Unlike the AVX2 variant the accumulation has no branch: a
+// corner outside the map points at kZeroRow with weight -0.0f, which leaves the sum unchanged bit
+// for bit (msda_walk.h), and up to 8 heads' chains are interleaved. Measured on Zen 5, this was
+// faster here and slower in the AVX2 variant (which has half the registers and keeps the
+// per-sample branch).
 #include <immintrin.h>
 
 #include "kernels/msda/msda.h"
@@ -39,8 +40,9 @@ inline void store_corner(TapTable* t, int k, int j, __mmask16 in, __m512 w, __m5
   __m512i* p = reinterpret_cast<__m512i*>(t->ptr[k] + j);
   _mm512_store_si512(p, _mm512_mask_blend_epi64(static_cast<__mmask8>(in), zero,
                                                 _mm512_add_epi64(base, _mm512_slli_epi64(lo, 2))));
-  _mm512_store_si512(p + 1, _mm512_mask_blend_epi64(static_cast<__mmask8>(in >> 8), zero,
-                                                    _mm512_add_epi64(base, _mm512_slli_epi64(hi, 2))));
+  _mm512_store_si512(p + 1,
+                     _mm512_mask_blend_epi64(static_cast<__mmask8>(in >> 8), zero,
+                                             _mm512_add_epi64(base, _mm512_slli_epi64(hi, 2))));
 }
 
 // Taps of samples j .. j + 15 (the canonical formula of bilinear.h, lane by lane); value is the

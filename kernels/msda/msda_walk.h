@@ -24,7 +24,7 @@ struct LevelTable {
   alignas(64) int32_t width_i[kItemPad], height_i[kItemPad], start[kItemPad];
   alignas(64) int32_t anchor2[kItemPad];   // 2 * (p % anchors), msda_cameras only
   alignas(64) int32_t head_off[kItemPad];  // (j / (L * P)) * head_dim: the sample's head channels
-  int per_head = 0;                       // L * P
+  int per_head = 0;                        // L * P
   int heads_per_item = 0;
   int anchors = 0;  // msda_cameras: pillar anchors per pair; 0 for msda
   int32_t ldv = 0;  // value row stride (rows * ldv < 2^31, msda.h)

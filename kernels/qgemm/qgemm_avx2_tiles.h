@@ -126,7 +126,8 @@ struct Avx2Tiles {
             const __m256i w =
                 _mm256_loadu_si256(reinterpret_cast<const __m256i*>(t.wq[v] + 512 * b + 64 * g));
             const __m256i pairs = _mm256_maddubs_epi16(a_abs, _mm256_sign_epi8(w, a));
-            isum[0][v] = _mm256_add_epi32(isum[0][v], _mm256_madd_epi16(pairs, _mm256_set1_epi16(1)));
+            isum[0][v] =
+                _mm256_add_epi32(isum[0][v], _mm256_madd_epi16(pairs, _mm256_set1_epi16(1)));
           }
         }
       }
