@@ -29,7 +29,6 @@ struct TapTable {
 
 inline __m512i load_i32(const int32_t* p) { return _mm512_load_si512(p); }
 
-// Taps of samples j .. j + 15 (the canonical formula of bilinear.h, lane by lane).
 // Corner k of samples j .. j + 15: its weights (-0.0f where outside) and pointers.
 inline void store_corner(TapTable* t, int k, int j, __mmask16 in, __m512 w, __m512i off,
                          __m512i base) {
@@ -194,7 +193,7 @@ inline void accumulate_rest(const TapTable& t, const Item& it, int h, int per_he
 template <int NV>
 void accumulate_item(const LevelTable& lt, const TapTable& t, const Item& it) {
   constexpr int kVectors = Channels<NV>::kVectors;
-  constexpr int G = kVectors >= 4 ? 4 : kVectors >= 2 ? 8 : 8;
+  constexpr int G = kVectors >= 4 ? 4 : 8;
   accumulate_rest<NV, G>(t, it, 0, lt.per_head);
 }
 
