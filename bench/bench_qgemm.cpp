@@ -20,8 +20,6 @@
 #endif
 
 #include <cstdint>
-#include <cstdlib>
-#include <cstring>
 #include <memory>
 #include <string>
 #include <vector>
@@ -39,18 +37,6 @@ namespace {
 struct Shape {
   int64_t M, K, N;
 };
-
-struct AlignedFree {
-  void operator()(void* p) const { std::free(p); }
-};
-using Buffer = std::unique_ptr<uint8_t, AlignedFree>;
-
-Buffer aligned_bytes(int64_t n) {
-  const size_t size = static_cast<size_t>((n + 63) / 64 * 64);
-  Buffer b(static_cast<uint8_t*>(std::aligned_alloc(64, size)));
-  std::memset(b.get(), 0, size);
-  return b;
-}
 
 void fill(std::vector<float>& v, uint32_t seed, float scale) {
   uint32_t x = seed * 2654435761u + 1;
@@ -73,8 +59,8 @@ struct Data {
   Shape s{};
   QWeightType t = QWeightType::q8_0;
   std::vector<float> x, w, bias, y;
-  Buffer xq;
-  std::vector<Buffer> wp;  // stream_copies() identical copies of the packed weights
+  AlignedVector<uint8_t> xq;               // zero-filled, 64-byte aligned (bench_util.h)
+  std::vector<AlignedVector<uint8_t>> wp;  // stream_copies() identical copies of the packed weights
 };
 
 Data& data_for(const Shape& s, QWeightType t) {
@@ -91,18 +77,17 @@ Data& data_for(const Shape& s, QWeightType t) {
     fill(d->x, 1, 1.0f);
     fill(d->w, 2, 0.02f);
     fill(d->bias, 3, 0.1f);
-    d->xq = aligned_bytes(quantize_q8_rows_bytes(s.M, s.K));
-    quantize_q8_rows_scalar({s.M, s.K, d->x.data(), s.K, d->xq.get()}, {0, 1});
+    d->xq.resize(static_cast<size_t>(quantize_q8_rows_bytes(s.M, s.K)));
+    quantize_q8_rows_scalar({s.M, s.K, d->x.data(), s.K, d->xq.data()}, {0, 1});
     const int64_t bytes = qgemm_packed_bytes(t, s.N, s.K);
-    d->wp.push_back(aligned_bytes(bytes));
+    d->wp.emplace_back(static_cast<size_t>(bytes));
     if (t == QWeightType::q8_0)
-      qgemm_pack_q8_0(d->w.data(), s.N, s.K, d->wp[0].get());
+      qgemm_pack_q8_0(d->w.data(), s.N, s.K, d->wp[0].data());
     else
-      qgemm_pack_q4_0(d->w.data(), s.N, s.K, d->wp[0].get());
-    for (int c = 1; c < stream_copies(s, static_cast<double>(bytes)); ++c) {
-      d->wp.push_back(aligned_bytes(bytes));
-      std::memcpy(d->wp.back().get(), d->wp[0].get(), static_cast<size_t>(bytes));
-    }
+      qgemm_pack_q4_0(d->w.data(), s.N, s.K, d->wp[0].data());
+    const int copies = stream_copies(s, static_cast<double>(bytes));
+    d->wp.reserve(static_cast<size_t>(copies));
+    for (int c = 1; c < copies; ++c) d->wp.push_back(d->wp[0]);
   }
   return *d;
 }
@@ -123,14 +108,14 @@ void BM_qgemm(benchmark::State& state, const KernelVariant* kv, QWeightType t, S
   a.M = s.M;
   a.N = s.N;
   a.K = s.K;
-  a.x = d.xq.get();
+  a.x = d.xq.data();
   a.bias = d.bias.data();
   a.y = d.y.data();
   a.ldy = s.N;
   const QGemmFn fn = kv->as<QGemmFn>();
   size_t copy = 0;
   for (auto _ : state) {
-    a.w = d.wp[copy].get();
+    a.w = d.wp[copy].data();
     copy = copy + 1 < d.wp.size() ? copy + 1 : 0;
     run_parallel(threads, [&](ThreadSlice ts) { fn(a, ts); });
     benchmark::ClobberMemory();
@@ -141,7 +126,7 @@ void BM_qgemm(benchmark::State& state, const KernelVariant* kv, QWeightType t, S
 void BM_quantize_q8_rows(benchmark::State& state, const KernelVariant* kv, Shape s, int threads) {
   Data& d = data_for(s, QWeightType::q8_0);
   measured_peak(Peak::mem_bandwidth, threads);
-  const QuantizeQ8RowsArgs a{s.M, s.K, d.x.data(), s.K, d.xq.get()};
+  const QuantizeQ8RowsArgs a{s.M, s.K, d.x.data(), s.K, d.xq.data()};
   const QuantizeQ8RowsFn fn = kv->as<QuantizeQ8RowsFn>();
   for (auto _ : state) {
     run_parallel(threads, [&](ThreadSlice ts) { fn(a, ts); });
