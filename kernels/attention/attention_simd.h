@@ -13,6 +13,7 @@
 #include <cstdint>
 
 #include "kernels/attention/attention.h"
+#include "kernels/core/zeros.h"
 #include "kernels/gemm/gemm_pack_simd.h"
 #include "kernels/math/math_scalar.h"
 
@@ -256,14 +257,13 @@ void mha(const MhaArgs& a, ThreadSlice ts) {
 // the file has them, each key row read contiguously.
 inline void transpose_keys(const float* k, int64_t kld, int64_t lk, int64_t dh, int64_t j_begin,
                            int64_t j_end, float* kt, int64_t lkp) {
-  static const float kZeroRow[512] = {};
   int64_t j0 = j_begin;
 #if defined(DVR_PACK_TRANSPOSE)
   constexpr int B = kPackBlock;
-  if (dh <= 512) {
+  if (dh <= kZeroFloats) {
     for (; j0 + B <= j_end; j0 += B) {
       const float* rows[B];
-      for (int r = 0; r < B; ++r) rows[r] = j0 + r < lk ? k + (j0 + r) * kld : kZeroRow;
+      for (int r = 0; r < B; ++r) rows[r] = j0 + r < lk ? k + (j0 + r) * kld : kZeros;
       int64_t d = 0;
       for (; d + B <= dh; d += B) transpose_block(rows, d, kt + d * lkp + j0, lkp, B);
       for (; d < dh; ++d)

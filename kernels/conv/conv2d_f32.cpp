@@ -3,6 +3,7 @@
 
 #include "kernels/conv/conv2d_f32_gemm.h"
 #include "kernels/core/error.h"
+#include "kernels/core/zeros.h"
 #include "kernels/gemm/gemm_pack_simd.h"
 
 namespace dvr {
@@ -10,9 +11,7 @@ namespace dvr {
 namespace {
 
 // Rows of the im2col matrix: output pixel p = (b, oy, ox), column k = (ky*KW + kx)*Cig + c; taps
-// outside the input are +0.
-constexpr int64_t kZeroFloats = 2048;
-alignas(64) const float kZeros[kZeroFloats] = {};
+// outside the input are +0 (read from kZeros, kernels/core/zeros.h).
 
 
 class Im2colRows final : public GemmF32RowSource {

@@ -3,7 +3,7 @@
 // of corner weights and corner pointers, then each head's samples are accumulated with lanes over
 // its channels: ceil(D / 16) accumulators (the last one half used when D % 16 = 8), samples in
 // order, corners in canonical order. Unlike the AVX2 variant the accumulation has no branch: a
-// corner outside the map points at kZeroRow with weight -0.0f, which leaves the sum unchanged bit
+// corner outside the map points at kZeros with weight -0.0f, which leaves the sum unchanged bit
 // for bit (msda_walk.h), and up to 8 heads' chains are interleaved. Measured on Zen 5, this was
 // faster here and slower in the AVX2 variant (which has half the registers and keeps the
 // per-sample branch).
@@ -21,7 +21,7 @@ namespace dvr {
 namespace {
 
 // The taps of one item, per corner k: the weight and where the corner's channels are (-0.0f and
-// kZeroRow for a corner outside the map, msda_walk.h).
+// kZeros for a corner outside the map, msda_walk.h).
 struct TapTable {
   alignas(64) float w[4][kItemPad];
   alignas(64) const float* ptr[4][kItemPad];
@@ -32,7 +32,7 @@ inline __m512i load_i32(const int32_t* p) { return _mm512_load_si512(p); }
 // Corner k of samples j .. j + 15: its weights (-0.0f where outside) and pointers.
 inline void store_corner(TapTable* t, int k, int j, __mmask16 in, __m512 w, __m512i off,
                          __m512i base) {
-  const __m512i zero = _mm512_set1_epi64(reinterpret_cast<intptr_t>(kZeroRow));
+  const __m512i zero = _mm512_set1_epi64(reinterpret_cast<intptr_t>(kZeros));
   _mm512_store_ps(t->w[k] + j, _mm512_mask_blend_ps(in, _mm512_set1_ps(-0.0f), w));
   const __m512i lo = _mm512_cvtepi32_epi64(_mm512_castsi512_si256(off));
   const __m512i hi = _mm512_cvtepi32_epi64(_mm512_extracti64x4_epi64(off, 1));

@@ -10,6 +10,7 @@
 #include <algorithm>
 #include <cstdint>
 
+#include "kernels/core/zeros.h"
 #include "kernels/msda/msda.h"
 
 namespace dvr {
@@ -52,11 +53,11 @@ void fill_level_table(const MsdaLevel* level, int32_t heads, int32_t head_dim, i
   }
 }
 
-// Where the SIMD variants point a corner that lies outside the map, with the weight -0.0f:
-// fma(-0.0f, +0.0f, acc) = acc + (-0.0f) = acc exactly for every acc (+0, -0, NaN and infinities
-// included), so accumulating it is the same as skipping the corner, as the canonical order says,
-// and the accumulation needs no branch.
-alignas(64) const float kZeroRow[64] = {};
+// A SIMD variant may point a corner that lies outside the map at kZeros (kernels/core/zeros.h, at
+// least 64 floats: the widest head) with the weight -0.0f. fma(-0.0f, +0.0f, acc) = acc + (-0.0f)
+// is acc exactly for every acc (+0, -0, NaN and infinities included), so accumulating it is the
+// same as skipping the corner, as the canonical order says, and the accumulation needs no branch.
+static_assert(kZeroFloats >= 64, "kZeros must cover the widest head");
 
 struct Item {
   const float* loc = nullptr;      // [n][2]: locations (msda) or offsets (msda_cameras)

@@ -131,7 +131,7 @@ const Shape kFlashShapes[] = {
     {40, 100, 2, 2, 32, true},  // queries are the last 40 of 100 positions
     {100, 40, 2, 2, 32, true},  // more queries than keys: the first 60 see nothing
     {33, 129, 1, 1, 12, false},
-    {9, 20, 1, 1, 520, true},  // head dim past the register-transposed keys (512)
+    {9, 20, 1, 1, 2056, true},  // head dim past kZeroFloats (the plain key loop)
 };
 
 TEST(Mha, EveryVariantMatchesScalarBitForBit) {
