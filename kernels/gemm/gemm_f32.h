@@ -16,8 +16,9 @@
 //
 // Blocking (SIMD variants): each thread packs blocks of at most kGemmMc rows x kGemmKc columns of A
 // into its share of the scratch (k-major micro-panels of the register tile's height) and runs the
-// register tiles over the packed block and the weight panels. Threads split the output statically:
-// over column panels when M <= N (every thread reads only its share of W), otherwise over rows.
+// register tiles over the packed block and at most kGemmNcPanels weight panels at a time. Threads
+// split the output statically: over column panels when M <= N (every thread reads only its share
+// of W), otherwise over rows.
 #include <algorithm>
 #include <cstddef>
 #include <cstdint>
@@ -29,6 +30,7 @@ namespace dvr {
 constexpr int64_t kGemmNR = 16;
 constexpr int64_t kGemmMc = 224;  // most rows of A packed at once per thread
 constexpr int64_t kGemmKc = 512;  // most columns of A (reduction steps) packed at once
+constexpr int64_t kGemmNcPanels = 128;  // most weight panels one pass over a block of A covers
 
 enum class GemmAct : uint8_t { none, relu };
 

@@ -145,88 +145,96 @@ void gemm_f32_blocked_driver(const GemmF32BlockedArgs& g, ThreadSlice ts) {
   if (a_direct) mc_max = Isa::kMc;
   const int64_t wps = g.K * kGemmNR;
 
-  for (int64_t ic = rows.begin; ic < rows.end; ic += mc_max) {
-    const int64_t mc = std::min(mc_max, rows.end - ic);
-    const int64_t m_main = mc / Isa::kMR * Isa::kMR;
-    const int tail_rows = static_cast<int>(mc - m_main);
-    for (int64_t pc = 0; pc == 0 || pc < g.K; pc += Isa::kKc) {
-      const int64_t kc = std::min<int64_t>(Isa::kKc, g.K - pc);
-      if (!a_direct) {
-        for (int64_t i = 0; i < mc; i += Isa::kMR) {
-          g.A->pack(ic + i, static_cast<int>(std::min<int64_t>(Isa::kMR, mc - i)), pc, kc,
-                    apack + i * kc);
-        }
-      }
-      GemmTileArgs t;
-      t.lda = a_direct ? lda : 0;
-      t.w_panel_stride = wps;
-      t.kc = kc;
-      t.ldc = g.ldc;
-      t.add_ld = g.add_ld;
-      t.accumulate = pc > 0;
-      t.finish = pc + kc >= g.K;
-      t.act = g.act;
-      // Tiles run one after the other. Each prefetches a slice of the next panel group's weights
-      // into L2. The partial sums in C are re-read on every K block, and a thread's C block
-      // rarely stays in L2, so where it pays (kPrefetchC) each tile also prefetches its own rows
-      // of the next panel group's C (used one panel sweep later) and the next tile's C.
-      TileJob pending;
-      bool have_pending = false;
-      auto run = [&](const TileJob& job, const TileJob* next) {
-        if constexpr (Isa::kPrefetchC) {
-          if (next) prefetch_c<Isa>(g, ic, next->r, next->i, next->p, next->np);
-          if (job.np_next > 0) prefetch_c<Isa>(g, ic, job.r, job.i, job.p + job.np, job.np_next);
-        }
-        if (job.w_line0 < job.w_line1) {
-          // Line l is row l % kc of panel l / kc: one division per tile, not per line.
-          int64_t panel = job.w_line0 / kc, k = job.w_line0 - panel * kc;
-          for (int64_t l = job.w_line0; l < job.w_line1; ++l) {
-            prefetch_line<2>(job.w_next + panel * wps + k * kGemmNR);
-            if (++k == kc) {
-              k = 0;
-              ++panel;
-            }
+  // The thread's columns are taken kGemmNcPanels at a time, so that the C rows a block of A
+  // updates on every K block (mc x 2048 floats, under 2 MiB) stay in cache between K blocks.
+  // Measured on the LLM shapes: N = 11008 at 2 threads went from 517 to 466 ms, none slower.
+  const Range mine = cols;
+  for (int64_t jc = mine.begin; jc < mine.end; jc += kGemmNcPanels) {
+    cols = Range{jc, std::min(jc + kGemmNcPanels, mine.end)};
+    for (int64_t ic = rows.begin; ic < rows.end; ic += mc_max) {
+      const int64_t mc = std::min(mc_max, rows.end - ic);
+      const int64_t m_main = mc / Isa::kMR * Isa::kMR;
+      const int tail_rows = static_cast<int>(mc - m_main);
+      for (int64_t pc = 0; pc == 0 || pc < g.K; pc += Isa::kKc) {
+        const int64_t kc = std::min<int64_t>(Isa::kKc, g.K - pc);
+        if (!a_direct) {
+          for (int64_t i = 0; i < mc; i += Isa::kMR) {
+            g.A->pack(ic + i, static_cast<int>(std::min<int64_t>(Isa::kMR, mc - i)), pc, kc,
+                      apack + i * kc);
           }
         }
-        t.a = a_direct ? a_direct + (ic + job.i) * lda + pc : apack + job.i * kc;
-        t.w = g.W_packed + job.p * wps + pc * kGemmNR;
-        t.c = g.C + (ic + job.i) * g.ldc + job.p * kGemmNR;
-        t.cols = std::min<int64_t>(job.np * kGemmNR, g.N - job.p * kGemmNR);
-        t.add = g.add ? g.add + (ic + job.i) * g.add_ld + job.p * kGemmNR : nullptr;
-        kTiles[job.r][job.np](t);
-      };
-      auto submit = [&](const TileJob& job) {
-        if (have_pending) run(pending, &job);
-        pending = job;
-        have_pending = true;
-      };
-      const int64_t main_tiles = m_main / Isa::kMR;
-      for (int64_t p = cols.begin; p < cols.end; p += Isa::kPanels) {
-        const int np = static_cast<int>(std::min<int64_t>(Isa::kPanels, cols.end - p));
-        const int64_t p_next = p + np;
-        const int64_t np_next = std::min<int64_t>(Isa::kPanels, cols.end - p_next);
-        const int64_t w_lines = p_next < cols.end ? np_next * kc : 0;
-        const int64_t lines_per_tile = main_tiles > 0 ? (w_lines + main_tiles - 1) / main_tiles : 0;
-        for (int64_t ti = 0; ti < main_tiles; ++ti) {
-          TileJob job{Isa::kMR,
-                      ti * Isa::kMR,
-                      p,
-                      np,
-                      g.W_packed + p_next * wps + pc * kGemmNR,
-                      std::min(w_lines, ti * lines_per_tile),
-                      std::min(w_lines, (ti + 1) * lines_per_tile),
-                      static_cast<int>(p_next < cols.end ? np_next : 0)};
-          submit(job);
+        GemmTileArgs t;
+        t.lda = a_direct ? lda : 0;
+        t.w_panel_stride = wps;
+        t.kc = kc;
+        t.ldc = g.ldc;
+        t.add_ld = g.add_ld;
+        t.accumulate = pc > 0;
+        t.finish = pc + kc >= g.K;
+        t.act = g.act;
+        // Tiles run one after the other. Each prefetches a slice of the next panel group's weights
+        // into L2. The partial sums in C are re-read on every K block, and a thread's C block
+        // rarely stays in L2, so where it pays (kPrefetchC) each tile also prefetches its own rows
+        // of the next panel group's C (used one panel sweep later) and the next tile's C.
+        TileJob pending;
+        bool have_pending = false;
+        auto run = [&](const TileJob& job, const TileJob* next) {
+          if constexpr (Isa::kPrefetchC) {
+            if (next) prefetch_c<Isa>(g, ic, next->r, next->i, next->p, next->np);
+            if (job.np_next > 0) prefetch_c<Isa>(g, ic, job.r, job.i, job.p + job.np, job.np_next);
+          }
+          if (job.w_line0 < job.w_line1) {
+            // Line l is row l % kc of panel l / kc: one division per tile, not per line.
+            int64_t panel = job.w_line0 / kc, k = job.w_line0 - panel * kc;
+            for (int64_t l = job.w_line0; l < job.w_line1; ++l) {
+              prefetch_line<2>(job.w_next + panel * wps + k * kGemmNR);
+              if (++k == kc) {
+                k = 0;
+                ++panel;
+              }
+            }
+          }
+          t.a = a_direct ? a_direct + (ic + job.i) * lda + pc : apack + job.i * kc;
+          t.w = g.W_packed + job.p * wps + pc * kGemmNR;
+          t.c = g.C + (ic + job.i) * g.ldc + job.p * kGemmNR;
+          t.cols = std::min<int64_t>(job.np * kGemmNR, g.N - job.p * kGemmNR);
+          t.add = g.add ? g.add + (ic + job.i) * g.add_ld + job.p * kGemmNR : nullptr;
+          kTiles[job.r][job.np](t);
+        };
+        auto submit = [&](const TileJob& job) {
+          if (have_pending) run(pending, &job);
+          pending = job;
+          have_pending = true;
+        };
+        const int64_t main_tiles = m_main / Isa::kMR;
+        for (int64_t p = cols.begin; p < cols.end; p += Isa::kPanels) {
+          const int np = static_cast<int>(std::min<int64_t>(Isa::kPanels, cols.end - p));
+          const int64_t p_next = p + np;
+          const int64_t np_next = std::min<int64_t>(Isa::kPanels, cols.end - p_next);
+          const int64_t w_lines = p_next < cols.end ? np_next * kc : 0;
+          const int64_t lines_per_tile =
+              main_tiles > 0 ? (w_lines + main_tiles - 1) / main_tiles : 0;
+          for (int64_t ti = 0; ti < main_tiles; ++ti) {
+            TileJob job{Isa::kMR,
+                        ti * Isa::kMR,
+                        p,
+                        np,
+                        g.W_packed + p_next * wps + pc * kGemmNR,
+                        std::min(w_lines, ti * lines_per_tile),
+                        std::min(w_lines, (ti + 1) * lines_per_tile),
+                        static_cast<int>(p_next < cols.end ? np_next : 0)};
+            submit(job);
+          }
         }
-      }
-      if (tail_rows > 0) {
-        const int step = Isa::tail_panels(tail_rows);
-        for (int64_t p = cols.begin; p < cols.end; p += step) {
-          submit({tail_rows, m_main, p, static_cast<int>(std::min<int64_t>(step, cols.end - p)),
-                  nullptr, 0, 0, 0});
+        if (tail_rows > 0) {
+          const int step = Isa::tail_panels(tail_rows);
+          for (int64_t p = cols.begin; p < cols.end; p += step) {
+            submit({tail_rows, m_main, p, static_cast<int>(std::min<int64_t>(step, cols.end - p)),
+                    nullptr, 0, 0, 0});
+          }
         }
+        if (have_pending) run(pending, nullptr);
       }
-      if (have_pending) run(pending, nullptr);
     }
   }
 }

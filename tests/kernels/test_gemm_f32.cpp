@@ -176,12 +176,15 @@ TEST(GemmF32, VariantsMatchScalarAcrossReductionBlocks) {
 }
 
 TEST(GemmF32, VariantsMatchScalarAcrossRowBlocks) {
-  // M beyond one packed row block (at most 224 rows), tall and wide splits over threads.
+  // M beyond one packed row block (at most 224 rows), tall and wide splits over threads, and a
+  // thread's columns beyond one pass of kGemmNcPanels panels (N > 2048; with K > one K block).
+  static_assert(kGemmNcPanels * kGemmNR < 2065, "the wide shapes below must span two passes");
 #if defined(DVR_TEST_EMULATED)
-  const std::vector<Shape> shapes = {{230, 20, 9, 1, 2}, {40, 300, 5, 0, 0}};
+  const std::vector<Shape> shapes = {{230, 20, 9, 1, 2}, {40, 300, 5, 0, 0}, {2, 2065, 17, 0, 1}};
 #else
   const std::vector<Shape> shapes = {{223, 33, 19, 2, 1}, {225, 70, 300, 0, 4}, {451, 20, 9, 1, 2},
-                                     {40, 300, 5, 0, 0},  {3, 1100, 40, 1, 1},  {700, 16, 3, 0, 0}};
+                                     {40, 300, 5, 0, 0},  {3, 1100, 40, 1, 1},  {700, 16, 3, 0, 0},
+                                     {9, 4133, 530, 1, 1}};
 #endif
   uint32_t seed = 2000;
   for (const Shape& s : shapes) {
