@@ -182,6 +182,10 @@ Peak int8_peak_of(Level level) {
   }
 }
 
+double measured_probe_rate(double (*probe)(int64_t iters), int threads) {
+  return probe_compute_rate(probe, threads);
+}
+
 double measured_peak(Peak p, int threads) {
   static std::mutex mu;
   static std::map<std::pair<int, int>, double> cache;

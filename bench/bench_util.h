@@ -48,6 +48,10 @@ double measured_peak(Peak p, int threads);
 // The int8 dot-product peak of the instructions a quantised kernel of `level` uses.
 Peak int8_peak_of(dvr::Level level);
 
+// Rate of a probe loop of bench/peak_probes.h on `threads` threads, in 1e9 of the units it counts
+// per second, measured as the compute peaks are (best ~2 ms region over ~0.15 s); not cached.
+double measured_probe_rate(double (*probe)(int64_t iters), int threads);
+
 // Runs fn(ThreadSlice) on `threads` OpenMP threads (one parallel region).
 void run_parallel(int threads, const std::function<void(dvr::ThreadSlice)>& fn);
 

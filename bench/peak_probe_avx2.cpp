@@ -1,6 +1,7 @@
-// AVX2 probes: 256-bit FMA and the pre-VNNI int8 dot-product sequence.
+// AVX2 probes: 256-bit FMA, the pre-VNNI int8 dot-product sequence and the q8_0 AVX2 tile ceiling.
 #include <immintrin.h>
 
+#include "bench/peak_probe_tile.h"
 #include "bench/peak_probes.h"
 
 namespace dvr::bench::probe {
@@ -74,5 +75,46 @@ double int8_maddubs_avx2(int64_t iters) {
   g_sink_i32 = _mm256_cvtsi256_si32(s);
   return static_cast<double>(iters) * 8 * 32 * 2;
 }
+
+// One 4-k group of one row: its 4 codes broadcast and their absolute values taken, then for each
+// of the 2 weight vectors sign, maddubs, madd with ones and the int32 add.
+// clang-format off
+#define DVR_MADDUBS_ROW(row, off)                   \
+  "vpbroadcastd " off "(%[x]), %[a]\n\t"            \
+  "vpabsb %[a], %[b]\n\t"                           \
+  "vpsignb %[a], %[w0], %[p0]\n\t"                  \
+  "vpmaddubsw %[p0], %[b], %[p0]\n\t"               \
+  "vpmaddwd %[ones], %[p0], %[p0]\n\t"              \
+  "vpaddd %[p0], %[s" row "0], %[s" row "0]\n\t"    \
+  "vpsignb %[a], %[w1], %[p1]\n\t"                  \
+  "vpmaddubsw %[p1], %[b], %[p1]\n\t"               \
+  "vpmaddwd %[ones], %[p1], %[p1]\n\t"              \
+  "vpaddd %[p1], %[s" row "1], %[s" row "1]\n\t"
+// clang-format on
+
+// q8_0 on plain AVX2: per group the 2 weight vectors are loaded; per row the 4 codes are
+// broadcast and their absolute values taken; per accumulator sign(w, x), maddubs(|x|, .), madd
+// with ones and an int32 add: 4 instructions per 32 products where the peak loop has 3.
+double q8_0_tile_avx2_maddubs(int64_t iters) {
+  const __m256i ones = _mm256_set1_epi16(1);
+  g_sink_f32 = run_tile_avx2(iters, 0, [ones](const TileOperands& t, __m256i(&s)[3][2]) {
+#pragma GCC unroll 8
+    for (int g = 0; g < 8; ++g) {
+      __m256i w0, w1, a, b, p0, p1;
+      __asm__(
+          "vmovdqu (%[w]), %[w0]\n\t"
+          "vmovdqu 32(%[w]), %[w1]\n\t"  //
+          DVR_MADDUBS_ROW("0", "0") DVR_MADDUBS_ROW("1", "64") DVR_MADDUBS_ROW("2", "128")
+          : [s00] "+x"(s[0][0]), [s01] "+x"(s[0][1]), [s10] "+x"(s[1][0]), [s11] "+x"(s[1][1]),
+            [s20] "+x"(s[2][0]), [s21] "+x"(s[2][1]), [w0] "=&x"(w0), [w1] "=&x"(w1), [a] "=&x"(a),
+            [b] "=&x"(b), [p0] "=&x"(p0), [p1] "=&x"(p1)
+          : [w] "r"(t.w + 64 * g), [x] "r"(t.x + 4 * g), [ones] "x"(ones), [wm] "m"(t.w),
+            [xm] "m"(t.x));
+    }
+  });
+  return static_cast<double>(iters) * 3 * 2 * 8 * 32 * 2;
+}
+
+#undef DVR_MADDUBS_ROW
 
 }  // namespace dvr::bench::probe

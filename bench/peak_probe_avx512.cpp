@@ -1,13 +1,105 @@
-// AVX-512 probes: 512-bit FMA and 512-bit VNNI vpdpbusd.
+// AVX-512 probes: 512-bit FMA, 512-bit VNNI vpdpbusd and the qgemm AVX-512 tile ceilings.
 #include <immintrin.h>
 
+#include "bench/peak_probe_tile.h"
 #include "bench/peak_probes.h"
+
+// GCC 12 reports the self-initialised _mm512_undefined_ps() inside its own conversion intrinsics.
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#pragma GCC diagnostic ignored "-Wuninitialized"
 
 namespace dvr::bench::probe {
 
 namespace {
 volatile float g_sink_f32;
 volatile int g_sink_i32;
+
+// The canonical update of one block for the 3 x 4 accumulators, as in the kernel.
+__attribute__((always_inline)) inline void tile_update(const TileOperands& t,
+                                                       const __m512i (&isum)[3][4],
+                                                       __m512 (&acc)[3][4]) {
+  __m512 dw[4];
+#pragma GCC unroll 4
+  for (int v = 0; v < 4; ++v)
+    dw[v] = _mm512_cvtph_ps(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(t.ws + 16 * v)));
+#pragma GCC unroll 3
+  for (int r = 0; r < 3; ++r) {
+    const __m512 dx = _mm512_set1_ps(t.dx(r));
+#pragma GCC unroll 4
+    for (int v = 0; v < 4; ++v)
+      acc[r][v] =
+          _mm512_fmadd_ps(_mm512_cvtepi32_ps(isum[r][v]), _mm512_mul_ps(dx, dw[v]), acc[r][v]);
+  }
+}
+
+__attribute__((always_inline)) inline void tile_start(const TileOperands& t, int32_t offset,
+                                                      __m512i (&isum)[3][4]) {
+#pragma GCC unroll 3
+  for (int r = 0; r < 3; ++r) {
+#pragma GCC unroll 4
+    for (int v = 0; v < 4; ++v) isum[r][v] = _mm512_set1_epi32(-offset * t.code_sum(r));
+  }
+}
+
+__attribute__((always_inline)) inline float tile_fold(const __m512 (&acc)[3][4]) {
+  __m512 s = _mm512_setzero_ps();
+#pragma GCC unroll 3
+  for (int r = 0; r < 3; ++r)
+#pragma GCC unroll 4
+    for (int v = 0; v < 4; ++v) s = _mm512_add_ps(s, acc[r][v]);
+  return _mm512_cvtss_f32(s);
+}
+
+// Runs `iters` blocks of the tile: block sums started at -offset * (code sum), the integer part
+// block_sums(operands, sums), the canonical update; returns a fold of the accumulators.
+template <class BlockSums>
+float run_tile(int64_t iters, int32_t offset, BlockSums block_sums) {
+  static const TileOperands operands;
+  __m512 acc[3][4];
+#pragma GCC unroll 3
+  for (int r = 0; r < 3; ++r)
+#pragma GCC unroll 4
+    for (int v = 0; v < 4; ++v) acc[r][v] = _mm512_setzero_ps();
+  for (int64_t i = 0; i < iters; ++i) {
+    // Opaque to the optimiser: the operands are re-read every block, as the kernel reads them.
+    const TileOperands* tp = &operands;
+    __asm__("" : "+r"(tp));
+    __m512i s[3][4];
+    tile_start(*tp, offset, s);
+    block_sums(*tp, s);
+    tile_update(*tp, s, acc);
+  }
+  return tile_fold(acc);
+}
+
+// One 4-k group of one row: its 4 codes broadcast, 4 vpdpbusd with the weight vectors w0..w3.
+// clang-format off
+#define DVR_DPBUSD_ROW(row, off)                \
+  "vpbroadcastd " off "(%[x]), %[a]\n\t"        \
+  "vpdpbusd %[a], %[w0], %[s" row "0]\n\t"      \
+  "vpdpbusd %[a], %[w1], %[s" row "1]\n\t"      \
+  "vpdpbusd %[a], %[w2], %[s" row "2]\n\t"      \
+  "vpdpbusd %[a], %[w3], %[s" row "3]\n\t"
+
+// q4_0: weight vector v at byte `off` split into low nibbles (w v) and high nibbles (h v); one
+// row's low and high codes (at x and x + 16) times the 4 vectors.
+#define DVR_NIBBLES(v, off)                     \
+  "vmovdqu64 " off "(%[w]), %[h" v "]\n\t"       \
+  "vpandd %[low4], %[h" v "], %[w" v "]\n\t"     \
+  "vpsrlw $4, %[h" v "], %[h" v "]\n\t"          \
+  "vpandd %[low4], %[h" v "], %[h" v "]\n\t"
+#define DVR_NIBBLE_ROW                  \
+  "vpbroadcastd (%[x]), %[a]\n\t"       \
+  "vpbroadcastd 16(%[x]), %[b]\n\t"     \
+  "vpdpbusd %[a], %[w0], %[s0]\n\t"     \
+  "vpdpbusd %[b], %[h0], %[s0]\n\t"     \
+  "vpdpbusd %[a], %[w1], %[s1]\n\t"     \
+  "vpdpbusd %[b], %[h1], %[s1]\n\t"     \
+  "vpdpbusd %[a], %[w2], %[s2]\n\t"     \
+  "vpdpbusd %[b], %[h2], %[s2]\n\t"     \
+  "vpdpbusd %[a], %[w3], %[s3]\n\t"     \
+  "vpdpbusd %[b], %[h3], %[s3]\n\t"
+// clang-format on
 }  // namespace
 
 // 24 chains of acc = acc * 0.999999 + 1e-7 in zmm registers (32 available).
@@ -83,5 +175,67 @@ double int8_dpbusd_avx512(int64_t iters) {
   g_sink_i32 = lanes[0];
   return static_cast<double>(iters) * 24 * 64 * 2;
 }
+
+// q8_0: per group the 4 weight vectors are loaded and flipped to unsigned (xor 0x80), each row's 4
+// codes broadcast, 12 vpdpbusd.
+double q8_0_tile_avx512(int64_t iters) {
+  const __m512i flip = _mm512_set1_epi8(static_cast<char>(0x80));
+  g_sink_f32 = run_tile(iters, 128, [flip](const TileOperands& t, __m512i(&s)[3][4]) {
+#pragma GCC unroll 8
+    for (int g = 0; g < 8; ++g) {
+      __m512i w0, w1, w2, w3, a;
+      // Two statements: an asm statement takes at most 30 operands, and "+" counts twice.
+      __asm__(
+          "vpxord (%[w]), %[flip], %[w0]\n\t"
+          "vpxord 512(%[w]), %[flip], %[w1]\n\t"
+          "vpxord 1024(%[w]), %[flip], %[w2]\n\t"
+          "vpxord 1536(%[w]), %[flip], %[w3]\n\t"  //
+          DVR_DPBUSD_ROW("0", "0") DVR_DPBUSD_ROW("1", "64")
+          : [s00] "+v"(s[0][0]), [s01] "+v"(s[0][1]), [s02] "+v"(s[0][2]), [s03] "+v"(s[0][3]),
+            [s10] "+v"(s[1][0]), [s11] "+v"(s[1][1]), [s12] "+v"(s[1][2]), [s13] "+v"(s[1][3]),
+            [w0] "=&v"(w0), [w1] "=&v"(w1), [w2] "=&v"(w2), [w3] "=&v"(w3), [a] "=&v"(a)
+          : [w] "r"(t.w + 64 * g), [x] "r"(t.x + 4 * g), [flip] "v"(flip), [wm] "m"(t.w),
+            [xm] "m"(t.x));
+      __asm__(DVR_DPBUSD_ROW("2", "128")
+              : [s20] "+v"(s[2][0]), [s21] "+v"(s[2][1]), [s22] "+v"(s[2][2]), [s23] "+v"(s[2][3]),
+                [a] "=&v"(a)
+              : [w0] "v"(w0), [w1] "v"(w1), [w2] "v"(w2), [w3] "v"(w3), [x] "r"(t.x + 4 * g),
+                [wm] "m"(t.w), [xm] "m"(t.x));
+    }
+  });
+  return static_cast<double>(iters) * 3 * 4 * 16 * 32 * 2;
+}
+
+// q4_0: per 4-k pair of groups the 4 weight vectors are loaded and split into low and high nibbles
+// (and, shift, and), each row's low and high codes broadcast, 24 vpdpbusd.
+double q4_0_tile_avx512(int64_t iters) {
+  const __m512i low4 = _mm512_set1_epi8(0x0f);
+  g_sink_f32 = run_tile(iters, 8, [low4](const TileOperands& t, __m512i(&s)[3][4]) {
+#pragma GCC unroll 4
+    for (int c = 0; c < 4; ++c) {
+      __m512i w0, w1, w2, w3, h0, h1, h2, h3, a, b;
+      __asm__(DVR_NIBBLES("0", "0") DVR_NIBBLES("1", "256") DVR_NIBBLES("2", "512")
+                  DVR_NIBBLES("3", "768")
+              : [w0] "=&v"(w0), [w1] "=&v"(w1), [w2] "=&v"(w2), [w3] "=&v"(w3), [h0] "=&v"(h0),
+                [h1] "=&v"(h1), [h2] "=&v"(h2), [h3] "=&v"(h3)
+              : [w] "r"(t.w + 64 * c), [low4] "v"(low4), [wm] "m"(t.w), [xm] "m"(t.x));
+      // One statement per row: an asm statement takes at most 30 operands.
+#pragma GCC unroll 3
+      for (int r = 0; r < 3; ++r) {
+        __asm__(DVR_NIBBLE_ROW
+                : [s0] "+v"(s[r][0]), [s1] "+v"(s[r][1]), [s2] "+v"(s[r][2]), [s3] "+v"(s[r][3]),
+                  [a] "=&v"(a), [b] "=&v"(b)
+                : [w0] "v"(w0), [w1] "v"(w1), [w2] "v"(w2), [w3] "v"(w3), [h0] "v"(h0),
+                  [h1] "v"(h1), [h2] "v"(h2), [h3] "v"(h3), [x] "r"(t.x + 64 * r + 4 * c),
+                  [wm] "m"(t.w), [xm] "m"(t.x));
+      }
+    }
+  });
+  return static_cast<double>(iters) * 3 * 4 * 16 * 32 * 2;
+}
+
+#undef DVR_DPBUSD_ROW
+#undef DVR_NIBBLES
+#undef DVR_NIBBLE_ROW
 
 }  // namespace dvr::bench::probe
