@@ -93,15 +93,17 @@ struct BevSampleTableArgs {
 
 using BevSampleTableFn = void (*)(const BevSampleTableArgs& args, ThreadSlice ts);
 
+// Output size beyond which the AVX2 variants write with non-temporal stores (points * ldo floats;
+// above half the last-level cache of the target CPUs, the output is evicted before it is read).
+constexpr int64_t kBevSampleStreamBytes = int64_t{16} << 20;
+
 // Variants. Threads split the points; every output row belongs to one thread.
 void bev_sample_scalar(const BevSampleArgs& args, ThreadSlice ts);
 void bev_sample_avx2(const BevSampleArgs& args, ThreadSlice ts);
-void bev_sample_avx512(const BevSampleArgs& args, ThreadSlice ts);
 void bev_sample_neon(const BevSampleArgs& args, ThreadSlice ts);
 
 void bev_sample_table_scalar(const BevSampleTableArgs& args, ThreadSlice ts);
 void bev_sample_table_avx2(const BevSampleTableArgs& args, ThreadSlice ts);
-void bev_sample_table_avx512(const BevSampleTableArgs& args, ThreadSlice ts);
 void bev_sample_table_neon(const BevSampleTableArgs& args, ThreadSlice ts);
 
 }  // namespace dvr

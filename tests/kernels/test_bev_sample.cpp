@@ -1,9 +1,12 @@
 #include <gtest/gtest.h>
 #include <omp.h>
 
+#include <algorithm>
 #include <cmath>
+#include <cstdlib>
 #include <cstring>
 #include <limits>
+#include <memory>
 #include <random>
 #include <vector>
 
@@ -135,6 +138,40 @@ TEST(BevSample, EveryVariantOfBothFormsMatchesScalarDirectBitForBit) {
 
 // torch.nn.functional.grid_sample of one channel at normalised (gx, gy), align_corners = false,
 // padding zeros, in double.
+#if !defined(DVR_TEST_EMULATED)
+// An output just over kBevSampleStreamBytes (written with non-temporal stores by the AVX2
+// variants where a block is 32-byte aligned): the same bytes as the scalar reference, for an
+// aligned output and for one a float off alignment.
+TEST(BevSample, OutputsBeyondTheStreamingSizeGiveTheSameBytes) {
+  const int32_t C = 256;
+  const int64_t points = kBevSampleStreamBytes / (C * static_cast<int64_t>(sizeof(float))) + 7;
+  const Problem pb({128, 128, C, 32.0f, points, 0}, 99, false);
+  const size_t n = static_cast<size_t>(points) * C;
+  std::vector<float> expect = nan_buffer(n);
+  bev_sample_scalar(pb.direct(expect.data()), {0, 1});
+  std::unique_ptr<float, decltype(&std::free)> buffer(
+      static_cast<float*>(std::aligned_alloc(64, (n + 16) * sizeof(float))), &std::free);
+  ASSERT_NE(buffer, nullptr);
+  for (int offset : {0, 1}) {
+    float* out = buffer.get() + offset;
+    for (int nth : {1, 2, 0}) {
+      for (const KernelVariant& kv : host_exact_variants("bev_sample")) {
+        std::fill(out, out + n, std::numeric_limits<float>::quiet_NaN());
+        run(kv.as<BevSampleFn>(), pb.direct(out), nth);
+        EXPECT_EQ(std::memcmp(out, expect.data(), n * sizeof(float)), 0)
+            << kv.name << " offset=" << offset << " nth=" << nth;
+      }
+      for (const KernelVariant& kv : host_exact_variants("bev_sample_table")) {
+        std::fill(out, out + n, std::numeric_limits<float>::quiet_NaN());
+        run(kv.as<BevSampleTableFn>(), pb.tabled(out), nth);
+        EXPECT_EQ(std::memcmp(out, expect.data(), n * sizeof(float)), 0)
+            << kv.name << " offset=" << offset << " nth=" << nth;
+      }
+    }
+  }
+}
+#endif
+
 double grid_sample(const std::vector<float>& bev, int32_t H, int32_t W, int32_t C, int32_t c,
                    double gx, double gy) {
   const double ix = ((gx + 1.0) * W - 1.0) / 2.0, iy = ((gy + 1.0) * H - 1.0) / 2.0;
