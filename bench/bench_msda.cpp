@@ -84,15 +84,25 @@ struct CamerasData {
 
 // A ring of 8 cameras 45 degrees apart with a 60 degree horizontal field of view: a BEV query is
 // seen by the one or two cameras whose field contains its azimuth; its pillar anchors land at
-// heights in the image given by a pinhole model (near ones may fall outside).
-const CamerasData& cameras_data() {
-  static std::unique_ptr<CamerasData> d;
+// heights in the image given by a pinhole model (near ones may fall outside). The model's maps
+// (32 x 88, 16 x 44, 8 x 22: 31 MiB of values for the 8 cameras), or with `small_maps` 8 times
+// smaller on each side (4 x 11, 2 x 6, 1 x 3: 472 KiB, L2-resident) for the same samples, which
+// separates the cost of the value reads missing the caches from the arithmetic.
+const CamerasData& cameras_data(bool small_maps) {
+  static std::unique_ptr<CamerasData> slots[2];
+  std::unique_ptr<CamerasData>& d = slots[small_maps ? 1 : 0];
   if (d) return *d;
   d = std::make_unique<CamerasData>();
   const int32_t cams = 8, Z = 4, L = 3, P = 8, Q = kBev * kBev;
   const float kPi = 3.14159265f, half_fov = 30.0f * kPi / 180.0f, anchor_z[Z] = {-1, 0.5f, 2, 3.5f};
-  d->levels = {{32, 88, 0}, {16, 44, 32 * 88}, {8, 22, 32 * 88 + 16 * 44}};
-  const int64_t rows = 32 * 88 + 16 * 44 + 8 * 22, ldv = kHeads * kHeadDim;
+  if (small_maps) {
+    d->levels = {{4, 11, 0}, {2, 6, 4 * 11}, {1, 3, 4 * 11 + 2 * 6}};
+  } else {
+    d->levels = {{32, 88, 0}, {16, 44, 32 * 88}, {8, 22, 32 * 88 + 16 * 44}};
+  }
+  const MsdaLevel& last = d->levels.back();
+  const int64_t rows = last.start + static_cast<int64_t>(last.height) * last.width;
+  const int64_t ldv = kHeads * kHeadDim;
   d->value.resize(cams * rows * ldv);
   fill_uniform(d->value, -1.0f, 1.0f, 1);
   std::vector<uint8_t> visible(static_cast<size_t>(cams) * Q * Z, 0);
@@ -303,8 +313,8 @@ void set_counters(benchmark::State& state, int64_t samples, int64_t bytes, int t
   set_rate_counters(state, static_cast<double>(bytes), "GB/s", Peak::mem_bandwidth, threads);
 }
 
-void BM_msda_cameras(benchmark::State& state, MsdaCamerasFn fn, int threads) {
-  const CamerasData& d = cameras_data();
+void BM_msda_cameras(benchmark::State& state, MsdaCamerasFn fn, bool small_maps, int threads) {
+  const CamerasData& d = cameras_data(small_maps);
   measured_peak(Peak::mem_bandwidth, threads);
   for (auto _ : state) {
     run_parallel(threads, [&](ThreadSlice ts) { fn(d.args, ts); });
@@ -383,9 +393,13 @@ const bool registered = [] {
   for (int threads : {1, 2}) {
     const std::string t = "/threads:" + std::to_string(threads);
     for (const auto& [name, fn] : host_variants("msda_cameras", &msda_cameras_scalar_novec)) {
-      benchmark::RegisterBenchmark(("BM_sca_" + name + t).c_str(), BM_msda_cameras, fn, threads)
-          ->UseRealTime()
-          ->Unit(benchmark::kMillisecond);
+      for (const bool small_maps : {false, true}) {
+        benchmark::RegisterBenchmark(
+            ((small_maps ? "BM_sca_small_maps_" : "BM_sca_") + name + t).c_str(), BM_msda_cameras,
+            fn, small_maps, threads)
+            ->UseRealTime()
+            ->Unit(benchmark::kMillisecond);
+      }
     }
     for (const auto& [name, fn] : host_variants("msda", &msda_scalar_novec)) {
       benchmark::RegisterBenchmark(("BM_bev_self_" + name + t).c_str(), BM_msda, fn,
