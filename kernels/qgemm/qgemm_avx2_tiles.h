@@ -7,7 +7,9 @@
 //   vpdpbusd, q8_0:  dpbusd(q_w xor 0x80, q_x) = sum (q_w + 128) q_x, started at -128 s.
 //   vpdpbusd, q4_0:  dpbusd(nibble, q_x)       = sum (q_w + 8) q_x,   started at -8 s.
 //   vpmaddubsw, q8_0: maddubs(|q_x|, sign(q_w, q_x)) pairs |sum| <= 2 * 127 * 127 < 2^15 (no
-//     saturation: neither code is ever -128), widened by vpmaddwd with ones, added in int32.
+//     saturation: neither code is ever -128), widened by vpmaddwd with ones, added in int32. The
+//     sign step is a fourth instruction per 32 products: on L1-resident data this tile reaches
+//     about 68 % of the maddubs peak on Zen 5 (bench_peak BM_Ceiling/q8_0_tile_avx2_maddubs).
 //   vpmaddubsw, q4_0: maddubs(nibble, q_x) pairs |sum| <= 2 * 15 * 127; the 8 groups of a block
 //     add up in int16 (|sum| <= 30480 < 2^15), one vpmaddwd per block, started at -8 s.
 #include <immintrin.h>

@@ -38,7 +38,9 @@ inline float load_f32(const uint8_t* p) {
 // Register tile: 3 rows x 4 vectors (64 columns, one column block): 12 int32 block sums and 12
 // fp32 chains, 4 weight vectors per 4-k group shared by the 3 rows, one broadcast per row and
 // group shared by the 4 vectors. Per block each accumulator takes 8 vpdpbusd and one canonical
-// update (cvtdq2ps, mulps, fmadd) that competes with them for the same ports.
+// update (cvtdq2ps, mulps, fmadd) that competes with them for the same ports: run alone on
+// L1-resident data, this tile's instructions reach about 75 % of the vpdpbusd peak on Zen 5
+// (bench_peak BM_Ceiling/q8_0_tile_avx512, q4_0_tile_avx512).
 template <QWeightType T>
 struct Avx512Tiles {
   static constexpr QWeightType kType = T;
