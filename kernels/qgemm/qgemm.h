@@ -100,10 +100,10 @@
 // The output is cut into work units of up to kQGemmRowBlock (96) rows x kQGemmColBlock (64)
 // columns. Rows form groups of kQGemmRowGroup (384); inside a group units are numbered column
 // block major (the group's row blocks of columns [0, 64), then of [64, 128), ...), groups follow
-// each other (qgemm_unit). A ThreadSlice takes a contiguous range of units (split_range). Every
-// output element belongs to one unit; the numbering only decides what stays in cache: a column
-// block's weights while the group's rows pass over them, a group's activations while every column
-// block passes.
+// each other (qgemm_unit). A ThreadSlice takes a contiguous range of units of about equal work
+// (qgemm_unit_range). Every output element belongs to one unit; the numbering only decides what
+// stays in cache: a column block's weights while the group's rows pass over them, a group's
+// activations while every column block passes.
 #include <cstddef>
 #include <cstdint>
 #include <cstring>
@@ -254,9 +254,43 @@ inline QGemmUnit qgemm_unit(int64_t M, int64_t N, int64_t u) {
   r.c1 = r.c0 + kQGemmColBlock < N ? r.c0 + kQGemmColBlock : N;
   return r;
 }
-// Range of unit indices this slice computes.
+// Output elements in units [0, u): full row groups, then the column blocks of u's group before
+// u's (each of the group's rows x 64, only the last column block is narrower), then u's row
+// blocks before it in its column block.
+inline int64_t qgemm_units_work(int64_t M, int64_t N, int64_t u) {
+  constexpr int64_t kGroupBlocks = kQGemmRowGroup / kQGemmRowBlock;
+  const int64_t col_blocks = qgemm_col_blocks(N);
+  const int64_t group = u / (kGroupBlocks * col_blocks);
+  const int64_t local = u - group * kGroupBlocks * col_blocks;
+  const int64_t rest = M - group * kQGemmRowGroup;
+  const int64_t group_rows = rest < kQGemmRowGroup ? rest : kQGemmRowGroup;
+  if (group_rows <= 0) return M * N;
+  const int64_t group_blocks = (group_rows + kQGemmRowBlock - 1) / kQGemmRowBlock;
+  const int64_t cb = local / group_blocks, b = local - cb * group_blocks;
+  const int64_t c0 = cb * kQGemmColBlock < N ? cb * kQGemmColBlock : N;
+  const int64_t width = N - c0 < kQGemmColBlock ? N - c0 : kQGemmColBlock;
+  return group * kQGemmRowGroup * N + group_rows * c0 + b * kQGemmRowBlock * width;
+}
+// Range of unit indices this slice computes: contiguous, cut at the first unit by which ith / nth
+// of the output elements are done, so slices get equal work also when the last row group, row
+// block or column block is short (M = 1100 split by unit count gave one thread 10 % more rows).
 inline Range qgemm_unit_range(int64_t M, int64_t N, ThreadSlice ts) {
-  return split_range(qgemm_unit_count(M, N), ts);
+  const int64_t count = qgemm_unit_count(M, N);
+  const int64_t total = M * N;
+  auto cut = [&](int64_t i) {
+    if (i <= 0) return int64_t{0};
+    if (i >= ts.nth) return count;
+    int64_t lo = 0, hi = count;  // the first u with work(u) * nth >= total * i lies in [lo, hi]
+    while (lo < hi) {
+      const int64_t mid = lo + (hi - lo) / 2;
+      if (qgemm_units_work(M, N, mid) * ts.nth >= total * i)
+        hi = mid;
+      else
+        lo = mid + 1;
+    }
+    return lo;
+  };
+  return {cut(ts.ith), cut(ts.ith + 1)};
 }
 
 void qgemm_q8_0_scalar(const QGemmArgs& args, ThreadSlice ts);

@@ -495,7 +495,7 @@ void expect_variants_match_scalar(const Problem& p) {
   }
 }
 
-TEST(QGemmUnits, CoverEveryOutputExactlyOnceAndSplitIntoContiguousRanges) {
+TEST(QGemmUnits, CoverEveryOutputExactlyOnceAndSplitIntoContiguousRangesOfEqualWork) {
   for (int64_t M : {1, 2, 95, 96, 97, 383, 384, 385, 1100}) {
     for (int64_t N : {1, 63, 64, 65, 200}) {
       std::vector<int> seen(static_cast<size_t>(M * N), 0);
@@ -509,14 +509,31 @@ TEST(QGemmUnits, CoverEveryOutputExactlyOnceAndSplitIntoContiguousRanges) {
       }
       for (size_t i = 0; i < seen.size(); ++i)
         ASSERT_EQ(seen[i], 1) << "M=" << M << " N=" << N << " element " << i;
-      int64_t next = 0;
-      for (int nth = 3, ith = 0; ith < nth; ++ith) {
-        const Range r = qgemm_unit_range(M, N, {ith, nth});
-        if (r.empty()) continue;
-        EXPECT_EQ(r.begin, next);
-        next = r.end;
+      // The closed-form work before each unit against the sum of the units' sizes.
+      int64_t done = 0;
+      for (int64_t u = 0; u < count; ++u) {
+        ASSERT_EQ(qgemm_units_work(M, N, u), done) << "M=" << M << " N=" << N << " u=" << u;
+        const QGemmUnit unit = qgemm_unit(M, N, u);
+        done += (unit.r1 - unit.r0) * (unit.c1 - unit.c0);
       }
-      EXPECT_EQ(next, count);
+      ASSERT_EQ(done, M * N);
+      for (int nth : {2, 3}) {
+        int64_t next = 0;
+        for (int ith = 0; ith < nth; ++ith) {
+          const Range r = qgemm_unit_range(M, N, {ith, nth});
+          EXPECT_EQ(r.begin, next) << "M=" << M << " N=" << N << " nth=" << nth;
+          next = r.end;
+          // Cut at the first unit by which (ith + 1) / nth of the elements are done.
+          const int64_t target = M * N * (ith + 1);
+          if (r.end < count) {
+            EXPECT_GE(qgemm_units_work(M, N, r.end) * nth, target);
+          }
+          if (r.end > 0) {
+            EXPECT_LT(qgemm_units_work(M, N, r.end - 1) * nth, target);
+          }
+        }
+        EXPECT_EQ(next, count);
+      }
     }
   }
 }
