@@ -239,18 +239,31 @@ inline int64_t qgemm_col_blocks(int64_t N) { return (N + kQGemmColBlock - 1) / k
 inline int64_t qgemm_unit_count(int64_t M, int64_t N) {
   return (M + kQGemmRowBlock - 1) / kQGemmRowBlock * qgemm_col_blocks(N);
 }
-inline QGemmUnit qgemm_unit(int64_t M, int64_t N, int64_t u) {
+// Where unit u lies: its row group (every earlier group is full), the group's rows (<= 0 past
+// the last group), and its column block and row block within the group.
+struct QGemmUnitPlace {
+  int64_t group = 0, group_rows = 0, col_block = 0, row_block = 0;
+};
+inline QGemmUnitPlace qgemm_unit_place(int64_t M, int64_t N, int64_t u) {
   constexpr int64_t kGroupBlocks = kQGemmRowGroup / kQGemmRowBlock;
   const int64_t col_blocks = qgemm_col_blocks(N);
-  const int64_t group = u / (kGroupBlocks * col_blocks);  // every earlier group is full
-  const int64_t local = u - group * kGroupBlocks * col_blocks;
-  const int64_t group_rows =
-      M - group * kQGemmRowGroup < kQGemmRowGroup ? M - group * kQGemmRowGroup : kQGemmRowGroup;
-  const int64_t group_blocks = (group_rows + kQGemmRowBlock - 1) / kQGemmRowBlock;
+  QGemmUnitPlace p;
+  p.group = u / (kGroupBlocks * col_blocks);
+  const int64_t local = u - p.group * kGroupBlocks * col_blocks;
+  const int64_t rest = M - p.group * kQGemmRowGroup;
+  p.group_rows = rest < kQGemmRowGroup ? rest : kQGemmRowGroup;
+  const int64_t group_blocks =
+      p.group_rows > 0 ? (p.group_rows + kQGemmRowBlock - 1) / kQGemmRowBlock : 1;
+  p.col_block = local / group_blocks;
+  p.row_block = local - p.col_block * group_blocks;
+  return p;
+}
+inline QGemmUnit qgemm_unit(int64_t M, int64_t N, int64_t u) {
+  const QGemmUnitPlace p = qgemm_unit_place(M, N, u);
   QGemmUnit r;
-  r.r0 = group * kQGemmRowGroup + (local % group_blocks) * kQGemmRowBlock;
+  r.r0 = p.group * kQGemmRowGroup + p.row_block * kQGemmRowBlock;
   r.r1 = r.r0 + kQGemmRowBlock < M ? r.r0 + kQGemmRowBlock : M;
-  r.c0 = (local / group_blocks) * kQGemmColBlock;
+  r.c0 = p.col_block * kQGemmColBlock;
   r.c1 = r.c0 + kQGemmColBlock < N ? r.c0 + kQGemmColBlock : N;
   return r;
 }
@@ -258,18 +271,11 @@ inline QGemmUnit qgemm_unit(int64_t M, int64_t N, int64_t u) {
 // u's (each of the group's rows x 64, only the last column block is narrower), then u's row
 // blocks before it in its column block.
 inline int64_t qgemm_units_work(int64_t M, int64_t N, int64_t u) {
-  constexpr int64_t kGroupBlocks = kQGemmRowGroup / kQGemmRowBlock;
-  const int64_t col_blocks = qgemm_col_blocks(N);
-  const int64_t group = u / (kGroupBlocks * col_blocks);
-  const int64_t local = u - group * kGroupBlocks * col_blocks;
-  const int64_t rest = M - group * kQGemmRowGroup;
-  const int64_t group_rows = rest < kQGemmRowGroup ? rest : kQGemmRowGroup;
-  if (group_rows <= 0) return M * N;
-  const int64_t group_blocks = (group_rows + kQGemmRowBlock - 1) / kQGemmRowBlock;
-  const int64_t cb = local / group_blocks, b = local - cb * group_blocks;
-  const int64_t c0 = cb * kQGemmColBlock < N ? cb * kQGemmColBlock : N;
+  const QGemmUnitPlace p = qgemm_unit_place(M, N, u);
+  if (p.group_rows <= 0) return M * N;
+  const int64_t c0 = p.col_block * kQGemmColBlock < N ? p.col_block * kQGemmColBlock : N;
   const int64_t width = N - c0 < kQGemmColBlock ? N - c0 : kQGemmColBlock;
-  return group * kQGemmRowGroup * N + group_rows * c0 + b * kQGemmRowBlock * width;
+  return p.group * kQGemmRowGroup * N + p.group_rows * c0 + p.row_block * kQGemmRowBlock * width;
 }
 // Range of unit indices this slice computes: contiguous, cut at the first unit by which ith / nth
 // of the output elements are done, so slices get equal work also when the last row group, row
