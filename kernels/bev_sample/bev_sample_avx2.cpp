@@ -8,6 +8,7 @@
 
 #include <cmath>
 #include <cstdint>
+#include <type_traits>
 
 #include "kernels/bev_sample/bev_sample.h"
 
@@ -48,8 +49,17 @@ void weighted_sum(const float* bev, int32_t channels, const BevSampleTableEntry&
   }
 }
 
-bool streams(int64_t points, int64_t ldo) {
-  return points * ldo * static_cast<int64_t>(sizeof(float)) > kBevSampleStreamBytes;
+// Runs run(std::true_type) when the output (points * ldo floats) exceeds kBevSampleStreamBytes,
+// then fences: non-temporal stores are weakly ordered, and the fence makes them visible before the
+// caller's barrier hands the output to other threads. Otherwise run(std::false_type).
+template <class Run>
+void with_stores_for(int64_t points, int64_t ldo, Run run) {
+  if (points * ldo * static_cast<int64_t>(sizeof(float)) > kBevSampleStreamBytes) {
+    run(std::true_type{});
+    _mm_sfence();
+  } else {
+    run(std::false_type{});
+  }
 }
 
 template <bool kStream>
@@ -74,24 +84,14 @@ void sample_table(const BevSampleTableArgs& a, ThreadSlice ts) {
 
 }  // namespace
 
-// Non-temporal stores are weakly ordered: the fence makes them visible before the caller's
-// barrier hands the output to other threads.
 void bev_sample_avx2(const BevSampleArgs& a, ThreadSlice ts) {
-  if (streams(a.points, a.ldo)) {
-    sample_direct<true>(a, ts);
-    _mm_sfence();
-  } else {
-    sample_direct<false>(a, ts);
-  }
+  with_stores_for(a.points, a.ldo,
+                  [&](auto stream) { sample_direct<decltype(stream)::value>(a, ts); });
 }
 
 void bev_sample_table_avx2(const BevSampleTableArgs& a, ThreadSlice ts) {
-  if (streams(a.points, a.ldo)) {
-    sample_table<true>(a, ts);
-    _mm_sfence();
-  } else {
-    sample_table<false>(a, ts);
-  }
+  with_stores_for(a.points, a.ldo,
+                  [&](auto stream) { sample_table<decltype(stream)::value>(a, ts); });
 }
 
 }  // namespace dvr
