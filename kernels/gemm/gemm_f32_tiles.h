@@ -120,13 +120,13 @@ void gemm_f32_blocked_driver(const GemmF32BlockedArgs& g, ThreadSlice ts) {
   static constexpr auto kTiles = gemm_tiles::table<Isa>(std::make_index_sequence<Isa::kMR + 1>{});
   if (g.M <= 0 || g.N <= 0) return;
   const int64_t panels = (g.N + kGemmNR - 1) / kGemmNR;
-  Range rows{0, g.M}, cols{0, panels};
+  Range rows{0, g.M}, mine{0, panels};  // this thread's rows and weight panels
   if (g.M <= g.N && panels >= ts.nth) {
-    cols = split_range(panels, ts, Isa::kPanels);
+    mine = split_range(panels, ts, Isa::kPanels);
   } else {
     rows = split_range(g.M, ts, Isa::kMR);
   }
-  if (rows.empty() || cols.empty()) return;
+  if (rows.empty() || mine.empty()) return;
 
   alignas(64) float tile_pack[Isa::kMR * Isa::kKc];
   float* apack = tile_pack;
@@ -148,9 +148,8 @@ void gemm_f32_blocked_driver(const GemmF32BlockedArgs& g, ThreadSlice ts) {
   // The thread's columns are taken kGemmNcPanels at a time, so that the C rows a block of A
   // updates on every K block (mc x 2048 floats, under 2 MiB) stay in cache between K blocks.
   // Measured on the LLM shapes: N = 11008 at 2 threads went from 517 to 466 ms, none slower.
-  const Range mine = cols;
   for (int64_t jc = mine.begin; jc < mine.end; jc += kGemmNcPanels) {
-    cols = Range{jc, std::min(jc + kGemmNcPanels, mine.end)};
+    const Range cols{jc, std::min(jc + kGemmNcPanels, mine.end)};
     for (int64_t ic = rows.begin; ic < rows.end; ic += mc_max) {
       const int64_t mc = std::min(mc_max, rows.end - ic);
       const int64_t m_main = mc / Isa::kMR * Isa::kMR;
