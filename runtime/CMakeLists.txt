@@ -9,6 +9,9 @@ add_library(dvr_scene STATIC scene.cpp viz.cpp)
 dvr_project_target(dvr_scene)
 target_link_libraries(dvr_scene PUBLIC dvr_runtime dvr_opencv)
 
-add_executable(diffvla cli/diffvla.cpp cli/args.cpp)
+add_library(dvr_cli_options STATIC cli/args.cpp cli/options.cpp)
+dvr_project_target(dvr_cli_options)
+
+add_executable(diffvla cli/diffvla.cpp)
 dvr_project_target(diffvla)
-target_link_libraries(diffvla PRIVATE dvr_scene)
+target_link_libraries(diffvla PRIVATE dvr_scene dvr_cli_options)

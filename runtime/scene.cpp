@@ -68,6 +68,15 @@ SceneImage read_image(const std::string& path, bool mask) {
 
 }  // namespace
 
+SceneImage read_scene_image(const std::string& path, SceneImageKind kind, int64_t width,
+                            int64_t height) {
+  SceneImage img = read_image(path, kind == SceneImageKind::mask);
+  if (kind == SceneImageKind::camera && (img.width != width || img.height != height))
+    throw Error(path + ": image is " + std::to_string(img.width) + " x " + std::to_string(img.height) +
+                ", the calibration says " + std::to_string(width) + " x " + std::to_string(height));
+  return img;
+}
+
 Calibration parse_calibration(const std::string& text, const std::string& source) {
   const JsonValue doc = JsonValue::parse(text, source);
   Calibration cal;
@@ -140,13 +149,9 @@ Scene load_scene(const std::string& dir, const std::vector<std::string>& cameras
     if (!cc) throw Error(dir + "/calibration.json: no camera '" + cam + "' (the model uses it)");
     const std::string path = find_image(dir + "/cameras/" + cam);
     if (path.empty()) throw Error(dir + "/cameras: no image for camera '" + cam + "' (" + cam + ".png or .jpg)");
-    SceneImage img = read_image(path, false);
-    if (img.width != cc->width || img.height != cc->height)
-      throw Error(path + ": image is " + std::to_string(img.width) + " x " + std::to_string(img.height) +
-                  ", the calibration says " + std::to_string(cc->width) + " x " + std::to_string(cc->height));
-    s.images[cam] = std::move(img);
+    s.images[cam] = read_scene_image(path, SceneImageKind::camera, cc->width, cc->height);
     const std::string mask = dir + "/drivable/" + cam + ".png";
-    if (file_exists(mask)) s.drivable_masks[cam] = read_image(mask, true);
+    if (file_exists(mask)) s.drivable_masks[cam] = read_scene_image(mask, SceneImageKind::mask);
   }
   return s;
 }

@@ -35,6 +35,14 @@ class ModelFile;
 // file lacks add nothing).
 std::vector<std::string> model_cameras(const ModelFile& model, bool e2e = true, bool vla = true);
 
+enum class SceneImageKind : uint8_t { camera, mask };
+
+// Reads one image file of a scene: a camera image (decoded to RGB; it must be exactly width x
+// height) or a drivable mask (any size; width and height are ignored). The file and its header are
+// validated before any pixel is decoded. Throws dvr::Error naming the file and the problem.
+SceneImage read_scene_image(const std::string& path, SceneImageKind kind, int64_t width = 0,
+                            int64_t height = 0);
+
 // Reads calibration.json, ego.json and, for each camera in `cameras`, its image (PNG preferred
 // over JPEG) and optional drivable mask. Throws dvr::Error naming the file and the problem (missing
 // camera, wrong image size, malformed JSON, ...).

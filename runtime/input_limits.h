@@ -1,0 +1,59 @@
+#pragma once
+// What a planning cycle accepts as ego status (docs/SCENE_FORMAT.md "Plausible values"): one set
+// of limits for the scene reader, which names the JSON field, and for the planner, which checks the
+// bound input before every cycle and fails the cycle instead of planning from it.
+//
+// ego_status f32 [32]: for t, t-1, t-2, t-3: command one-hot (left, straight, right, unknown),
+// vx, vy (m/s), ax, ay (m/s^2).
+#include <cmath>
+#include <cstdio>
+#include <string>
+
+namespace dvr {
+
+constexpr int kEgoStatusValues = 32;
+constexpr int kEgoFrameValues = 8;
+constexpr float kEgoMaxSpeedMps = 100.0f;    // |vx|, |vy|: 360 km/h
+constexpr float kEgoMaxAccelMps2 = 50.0f;    // |ax|, |ay|: about 5 g
+
+// Empty when `ego` (kEgoStatusValues floats) is within the limits; otherwise what is wrong, naming
+// the frame and the field (e.g. "t-2 vx = inf is not finite").
+inline std::string check_ego_status(const float* ego) {
+  static const char* kFrames[4] = {"t", "t-1", "t-2", "t-3"};
+  static const char* kFields[4] = {"vx", "vy", "ax", "ay"};
+  char buf[160];
+  for (int f = 0; f < 4; ++f) {
+    const float* o = ego + f * kEgoFrameValues;
+    int ones = 0;
+    for (int c = 0; c < 4; ++c) {
+      if (o[c] == 1.0f) {
+        ++ones;
+      } else if (o[c] != 0.0f) {
+        std::snprintf(buf, sizeof buf, "%s command one-hot value %d is %g, not 0 or 1", kFrames[f], c,
+                      static_cast<double>(o[c]));
+        return buf;
+      }
+    }
+    if (ones != 1) {
+      std::snprintf(buf, sizeof buf, "%s command one-hot has %d ones, not exactly 1", kFrames[f], ones);
+      return buf;
+    }
+    for (int j = 0; j < 4; ++j) {
+      const float v = o[4 + j];
+      const float limit = j < 2 ? kEgoMaxSpeedMps : kEgoMaxAccelMps2;
+      if (!std::isfinite(v)) {
+        std::snprintf(buf, sizeof buf, "%s %s = %g is not finite", kFrames[f], kFields[j], static_cast<double>(v));
+        return buf;
+      }
+      if (!(std::fabs(v) <= limit)) {
+        std::snprintf(buf, sizeof buf, "%s %s = %g is outside [-%g, %g] %s", kFrames[f], kFields[j],
+                      static_cast<double>(v), static_cast<double>(limit), static_cast<double>(limit),
+                      j < 2 ? "m/s" : "m/s^2");
+        return buf;
+      }
+    }
+  }
+  return "";
+}
+
+}  // namespace dvr
