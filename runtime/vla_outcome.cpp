@@ -41,9 +41,16 @@ std::string arbiter_text(ArbiterReason reason, float vla, float e2e) {
                     "no VLA trajectory available (none yet, or past the staleness limit): the E2E "
                     "choice is returned");
       break;
-    case ArbiterReason::scores_not_comparable:
-      std::snprintf(buf, sizeof buf, "a score is NaN (s^VLA %g, s^E2E %g): the E2E choice is returned",
-                    vla, e2e);
+    case ArbiterReason::vla_not_finite:
+      std::snprintf(buf, sizeof buf,
+                    "the VLA trajectory or its score (%g) is not finite: it is not offered, the E2E "
+                    "choice is returned",
+                    vla);
+      break;
+    case ArbiterReason::e2e_failed:
+      std::snprintf(buf, sizeof buf,
+                    "the E2E branch has no valid choice: no trajectory is returned, whatever the "
+                    "VLA branch offers");
       break;
   }
   return buf;
@@ -76,13 +83,18 @@ void read_vla_outcome(const Session& s, PlanningResult* r) {
   const int32_t* decision = static_cast<const int32_t*>(s.output("arbiter.decision").data);
   const ArbiterReason reason = static_cast<ArbiterReason>(decision[1]);
   r->vla.reason = arbiter_reason_name(reason);
-  r->vla_available = reason != ArbiterReason::vla_unavailable;
+  r->vla_available = reason == ArbiterReason::vla_scores_higher ||
+                     reason == ArbiterReason::e2e_scores_higher || reason == ArbiterReason::tie;
   r->arbiter_reason = arbiter_text(reason, r->vla.rank_score, r->e2e_score);
   const TensorRef chosen = s.output("arbiter.trajectory");
   r->trajectory = poses_of(chosen.f32(), chosen.numel() / 3);
   r->chosen_score = *s.output("arbiter.score").f32();
   if (decision[0] == 1) {
     r->source = "vla";
+    r->chosen_index = -1;
+  }
+  if (decision[0] < 0) {
+    r->source = "none";
     r->chosen_index = -1;
   }
 }

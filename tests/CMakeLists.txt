@@ -36,6 +36,7 @@ dvr_add_test(test_pool kernels/test_pool.cpp)
 dvr_add_test(test_broadcast kernels/test_broadcast.cpp)
 dvr_add_test(test_layout kernels/test_layout.cpp)
 dvr_add_test(test_planning kernels/test_planning.cpp)
+dvr_add_test(test_arbiter kernels/test_arbiter.cpp)
 
 if(NOT DVR_KERNELS_ONLY)
   dvr_add_test(test_memory_plan graph/test_memory_plan.cpp)

@@ -269,7 +269,7 @@ class E2eBuilder {
                                      std::vector<std::pair<int64_t, int64_t>>* levels);
   int encoder(int values, const std::vector<std::pair<int64_t, int64_t>>& levels);
   int agents(int bev);
-  void planning(int bev, int agent_features, int ego_status, int* traj_pred, int* rank);
+  void planning(int bev, int agent_features, int ego_status, int* traj_pred, int* scores, int* rank);
   int drivable(int image);
   void add_camera_pairs();
 
@@ -508,7 +508,7 @@ int E2eBuilder::agents(int bev) {
   return x;
 }
 
-void E2eBuilder::planning(int bev, int agent_features, int ego_status, int* traj_pred, int* rank) {
+void E2eBuilder::planning(int bev, int agent_features, int ego_status, int* traj_pred, int* scores_out, int* rank) {
   const int64_t V = h_.vocab, d = h_.d, W = kPoses * 3;
   const int vocab = weight("e2e.plan.vocabulary", {V, kPoses, 3});
   const float* v = weight_data("e2e.plan.vocabulary");
@@ -587,6 +587,7 @@ void E2eBuilder::planning(int bev, int agent_features, int ego_status, int* traj
   }
   const int scores = node("scorer_combine", "e2e.scorer", inputs, {{"kinds", attr_ints(kinds)}}, 2);
   g_.mark_output(scores, "scores");
+  *scores_out = scores;
   *rank = g_.nodes().back().outputs[1];
   g_.mark_output(*rank, "rank_score");
 }
@@ -660,8 +661,8 @@ Graph E2eBuilder::build() {
   g_.mark_output(conv(conv(bev, "e2e.seg.conv1", h_.d, h_.d, 3, 1, true), "e2e.seg.conv2", h_.d,
                       h_.seg_classes, 1, 1, false),
                  "seg_logits");
-  int traj_pred = -1, rank = -1;
-  planning(bev, agent_features, ego_status, &traj_pred, &rank);
+  int traj_pred = -1, scores = -1, rank = -1;
+  planning(bev, agent_features, ego_status, &traj_pred, &scores, &rank);
   int mask = -1;
   if (options_.drivable_mask_size) {
     const auto [mh, mw] = *options_.drivable_mask_size;
@@ -683,12 +684,14 @@ Graph E2eBuilder::build() {
   const int cam = g_.add_constant("e2e.filter.camera", DType::f32,
                                   {static_cast<int64_t>(camera.size())}, as_bytes(camera));
   const int keep = node("projection_filter", "e2e.filter", {traj_pred, mask, cam},
-                        {{"ground_z", attr_float(h_.ground_z)}});
+                        {{"ground_z", attr_float(h_.ground_z)}}, 2);
+  const int informative = g_.nodes().back().outputs[1];
   g_.mark_output(keep, "filter.keep");
-  node("choose_candidate", "e2e.choice", {rank, keep, traj_pred}, {{"topk", attr_int(h_.topk)}}, 6);
+  node("choose_candidate", "e2e.choice", {rank, keep, traj_pred, scores, informative},
+       {{"topk", attr_int(h_.topk)}}, 7);
   const std::vector<int> outs = g_.nodes().back().outputs;
-  const char* names[] = {"choice.index",  "choice.trajectory",  "choice.score",
-                         "filter.counts", "filter.all_dropped", "choice.topk"};
+  const char* names[] = {"choice.index",  "choice.trajectory",  "choice.score", "filter.counts",
+                         "filter.all_dropped", "choice.topk", "choice.status"};
   for (size_t i = 0; i < outs.size(); ++i) g_.mark_output(outs[i], names[i]);
   return std::move(g_);
 }

@@ -8,11 +8,11 @@
 //                      attribute kinds [M]: 0 = ternary (in_m [V, 3] probabilities of 0, 0.5, 1),
 //                      1 = value (in_m [V, 1], used as is)
 //   projection_filter  (traj [V, P, 3], mask (f32 logits or u8) [h, w], camera f32 [23]) ->
-//                      keep u8 [V]; attribute ground_z; camera = K (9), R_c2e (9), t_c2e (3),
-//                      width, height (a compile-time constant)
-//   choose_candidate   (rank [V], keep u8 [V], traj [V, P, 3]) -> (index i32 [1], trajectory
-//                      [P, 3], score [1], counts i32 [2], all_dropped i32 [1], topk i32 [k]);
-//                      attribute topk
+//                      (keep u8 [V], informative u8 [V]); attribute ground_z; camera = K (9),
+//                      R_c2e (9), t_c2e (3), width, height (a compile-time constant)
+//   choose_candidate   (rank [V], keep u8 [V], traj [V, P, 3], scores [V, M], informative u8 [V])
+//                      -> (index i32 [1], trajectory [P, 3], score [1], counts i32 [2],
+//                      all_dropped i32 [1], topk i32 [k], status i32 [3]); attribute topk
 #include "kernels/planning/planning.h"
 
 #include <cstring>
@@ -170,7 +170,9 @@ void infer_filter(const Node& n, Graph& g) {
   expect_shape(n, cam, {kCameraFloats}, "camera");
   if (!cam.data) fail_node(n, "camera '" + cam.name + "' must be a compile-time constant");
   n.attr_f("ground_z");
+  if (n.outputs.size() != 2) fail_node(n, "has 2 outputs (keep, informative)");
   set_output(g, n, 0, DType::u8, {traj.shape[0]});
+  set_output(g, n, 1, DType::u8, {traj.shape[0]});
 }
 
 Cost cost_filter(const Node& n, const Graph& g) {
@@ -192,6 +194,7 @@ std::unique_ptr<Step> bind_filter(const BindContext& c) {
   else
     a.mask_logits = static_cast<const float*>(c.in[1]);
   a.keep = static_cast<uint8_t*>(c.out[0]);
+  a.informative = static_cast<uint8_t*>(c.out[1]);
   const float* cam = static_cast<const float*>(c.in[2]);
   std::memcpy(a.camera.K, cam, 9 * sizeof(float));
   std::memcpy(a.camera.R, cam + 9, 9 * sizeof(float));
@@ -204,7 +207,7 @@ std::unique_ptr<Step> bind_filter(const BindContext& c) {
 // choose_candidate ------------------------------------------------------------------------------
 
 void infer_choose(const Node& n, Graph& g) {
-  expect_inputs(n, 3, 3, "(rank, keep, traj)");
+  expect_inputs(n, 5, 5, "(rank, keep, traj, scores, informative)");
   const Tensor& rank = input_of(n, g, 0, DType::f32, 1, "rank");
   const int64_t V = rank.shape[0];
   expect_shape(n, input_of(n, g, 1, DType::u8, 1, "keep"), {V}, "keep");
@@ -212,16 +215,22 @@ void infer_choose(const Node& n, Graph& g) {
   if (traj.shape[0] != V || traj.shape[2] != 3)
     fail_node(n, "traj '" + traj.name + "' must be [" + std::to_string(V) + ", poses, 3], got " +
                      shape_str(traj.shape));
+  const Tensor& scores = input_of(n, g, 3, DType::f32, 2, "scores");
+  if (scores.shape[0] != V || scores.shape[1] > kScorerMaxMetrics)
+    fail_node(n, "scores '" + scores.name + "' must be [" + std::to_string(V) + ", metrics <= " +
+                     std::to_string(kScorerMaxMetrics) + "], got " + shape_str(scores.shape));
+  expect_shape(n, input_of(n, g, 4, DType::u8, 1, "informative"), {V}, "informative");
   if (V >= (int64_t{1} << 31)) fail_node(n, "too many candidates");
   const int64_t k = positive_attr(n, "topk");
-  if (n.outputs.size() != 6)
-    fail_node(n, "has 6 outputs (index, trajectory, score, counts, all_dropped, topk)");
+  if (n.outputs.size() != 7)
+    fail_node(n, "has 7 outputs (index, trajectory, score, counts, all_dropped, topk, status)");
   set_output(g, n, 0, DType::i32, {1});
   set_output(g, n, 1, DType::f32, {traj.shape[1], 3});
   set_output(g, n, 2, DType::f32, {1});
   set_output(g, n, 3, DType::i32, {2});
   set_output(g, n, 4, DType::i32, {1});
   set_output(g, n, 5, DType::i32, {k});
+  set_output(g, n, 6, DType::i32, {3});
 }
 
 Cost cost_choose(const Node& n, const Graph& g) {
@@ -237,6 +246,9 @@ std::unique_ptr<Step> bind_choose(const BindContext& c) {
   a.rank = static_cast<const float*>(c.in[0]);
   a.keep = static_cast<const uint8_t*>(c.in[1]);
   a.traj = static_cast<const float*>(c.in[2]);
+  a.scores = static_cast<const float*>(c.in[3]);
+  a.metrics = static_cast<int32_t>(c.graph.tensor(c.node.inputs[3]).shape[1]);
+  a.informative = static_cast<const uint8_t*>(c.in[4]);
   a.topk = static_cast<int32_t>(c.node.attr_i("topk"));
   a.index = static_cast<int32_t*>(c.out[0]);
   a.trajectory = static_cast<float*>(c.out[1]);
@@ -244,6 +256,7 @@ std::unique_ptr<Step> bind_choose(const BindContext& c) {
   a.counts = static_cast<int32_t*>(c.out[3]);
   a.all_dropped = static_cast<int32_t*>(c.out[4]);
   a.topk_index = static_cast<int32_t*>(c.out[5]);
+  a.status = static_cast<int32_t*>(c.out[6]);
   return kernel_step(c.kernels.choose_candidate, a);
 }
 

@@ -4,11 +4,13 @@
 //
 //   navigation_command  c = the first i in 0, 1, 2, 3 (left, straight, right, unknown) with
 //                       ego_status[i] > 0.5; 3 (unknown) when there is none
-//   arbiter             the VLA trajectory when it is available and s_vla > s_e2e, else the E2E
-//                       choice (ties go to E2E; a NaN on either side compares false, so E2E)
+//   arbiter             fail closed (ARCHITECTURE §11): no plan when the E2E choice is not finite
+//                       (its branch found no valid candidate), whatever the VLA branch offers;
+//                       otherwise the VLA trajectory when it is available, finite (every value
+//                       and its score) and s_vla > s_e2e, else the E2E choice (ties go to E2E)
 //
-// Outputs: navigation_command i32 [1]; arbiter decision i32 [2] = (source: 0 E2E, 1 VLA; reason:
-// ArbiterReason), the chosen trajectory [poses][3] and its score [1].
+// Outputs: navigation_command i32 [1]; arbiter decision i32 [2] = (source: 0 E2E, 1 VLA, -1 none;
+// reason: ArbiterReason), the chosen trajectory [poses][3] and its score [1] (NaN with source -1).
 //
 // Threads: each is one decision, made by thread 0 (the others return).
 #include <cstdint>
@@ -22,7 +24,8 @@ enum class ArbiterReason : int32_t {
   e2e_scores_higher = 1,      // s_vla < s_e2e: E2E
   tie = 2,                    // s_vla == s_e2e: E2E
   vla_unavailable = 3,        // no VLA trajectory (none yet, or past the staleness limit): E2E
-  scores_not_comparable = 4,  // a NaN score: E2E
+  vla_not_finite = 4,         // the VLA trajectory or its score is not finite: E2E
+  e2e_failed = 5,             // the E2E choice is not finite: no trajectory (the cycle fails)
 };
 
 const char* arbiter_reason_name(ArbiterReason r);

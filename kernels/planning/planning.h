@@ -11,10 +11,14 @@
 //                      the values {0, 0.5, 1}) or x[i, m] (a score already: sigmoid / as is);
 //                      r[i] = sum_m w_m s[i, m]
 //   projection_filter  keep[i] = 0 when a waypoint of candidate i, at height ground_z, projects
-//                      into the drivable-area camera onto a non-drivable mask pixel, else 1
-//   choose_candidate   i* = argmax of r over the kept candidates (lowest index on ties; over all
-//                      candidates when none is kept), its trajectory and score, the filter counts
-//                      and the top-k indices
+//                      into the drivable-area camera onto a non-drivable mask pixel, or when any
+//                      of its waypoint values is not finite; else 1; informative[i] = 1 when at
+//                      least one of its waypoints landed on a mask pixel (the filter judged it)
+//   choose_candidate   a candidate is valid when its waypoints, sub-scores and ranking score are
+//                      all finite; i* = argmax of r over the valid kept candidates (lowest index on
+//                      ties; over every valid candidate when none is kept), its trajectory and
+//                      score, the filter counts, the top-k indices and the status; with no valid
+//                      candidate: index -1, trajectory and score NaN, status 1 (ARCHITECTURE §11)
 //
 // Layouts (row-major): a [V][K], s [V * K][C], p [V][C]; v, o, y [V][poses][3] (x, y, heading);
 // scorer inputs [V][ld_m] (ld_m = 3 or 1), s [V][metrics], r [V]; keep u8 [V].
@@ -34,10 +38,10 @@
 //                      row-major: c = R^T d); k_i = (K_i0 c_0 + K_i1 c_1) + K_i2 c_2; behind the
 //                      camera when c_2 <= 1e-5; u = k_0 / k_2 / width, v = k_1 / k_2 / height;
 //                      column = floor(u W_m), row = floor(v H_m); informative when the column is in
-//                      [0, W_m) and the row in [0, H_m) (NaN is not); drivable where logit > 0 (f32
-//                      mask) or byte != 0 (u8 mask)
-//   choose_candidate   i beats j when r_i > r_j, or r_j is NaN and r_i is not; candidates are
-//                      visited in increasing index and only a strictly better one replaces the best
+//                      [0, W_m) and the row in [0, H_m); drivable where logit > 0 (f32 mask) or
+//                      byte != 0 (u8 mask)
+//   choose_candidate   i beats j when r_i > r_j; candidates are visited in increasing index and
+//                      only a strictly better one replaces the best
 //
 // Threads: waypoint_pool, bev_waypoint_pool, scorer_combine and projection_filter split the
 // candidates, traj_offset splits the flat array (in blocks of 24 values); choose_candidate is one
@@ -106,20 +110,32 @@ struct ProjectionFilterArgs {
   const float* mask_logits = nullptr;  // [mask_h][mask_w], drivable where > 0; or
   const uint8_t* mask = nullptr;       // [mask_h][mask_w], drivable where != 0
   uint8_t* keep = nullptr;             // [candidates]
+  uint8_t* informative = nullptr;      // [candidates], optional
+};
+
+// choose_candidate's status (ChooseCandidateArgs::status[0]).
+enum class ChoiceStatus : int32_t {
+  ok = 0,
+  no_valid_candidate = 1,  // every candidate has a non-finite waypoint, sub-score or score
 };
 
 struct ChooseCandidateArgs {
   int64_t candidates = 0, poses = 0;
-  const float* rank = nullptr;    // [candidates]
-  const uint8_t* keep = nullptr;  // [candidates]
-  const float* traj = nullptr;    // [candidates][poses][3]
+  int32_t metrics = 0;
+  const float* rank = nullptr;           // [candidates]
+  const uint8_t* keep = nullptr;         // [candidates]
+  const float* traj = nullptr;           // [candidates][poses][3]
+  const float* scores = nullptr;         // [candidates][metrics]
+  const uint8_t* informative = nullptr;  // [candidates]
   int32_t topk = 0;
   int32_t* index = nullptr;        // [1]
   float* trajectory = nullptr;     // [poses][3]
   float* score = nullptr;          // [1]
-  int32_t* counts = nullptr;       // [2]: kept, dropped
-  int32_t* all_dropped = nullptr;  // [1]: 1 when no candidate was kept (then all are considered)
+  int32_t* counts = nullptr;       // [2]: valid candidates kept, valid candidates dropped
+  int32_t* all_dropped = nullptr;  // [1]: 1 when valid candidates exist and none was kept (then
+                                   // every valid one is considered)
   int32_t* topk_index = nullptr;   // [topk], best first; -1 past the number of candidates
+  int32_t* status = nullptr;       // [3]: ChoiceStatus, valid candidates, informative candidates
 };
 
 using WaypointPoolFn = void (*)(const WaypointPoolArgs& args, ThreadSlice ts);

@@ -1,5 +1,6 @@
 // Reference planning-head ops (see planning.h).
 #include <cmath>
+#include <limits>
 
 #include "kernels/math/math_scalar.h"
 #include "kernels/planning/planning.h"
@@ -93,40 +94,68 @@ bool project_to_mask(const ProjectionFilterArgs& a, const double p[3], bool* dri
 void projection_filter_scalar(const ProjectionFilterArgs& a, ThreadSlice ts) {
   const Range cands = split_range(a.candidates, ts);
   for (int64_t i = cands.begin; i < cands.end; ++i) {
-    uint8_t keep = 1;
+    const float* w = a.traj + i * a.poses * 3;
+    bool finite = true;
+    for (int64_t j = 0; j < a.poses * 3; ++j) finite = finite && std::isfinite(w[j]);
+    uint8_t keep = finite ? 1 : 0, informative = 0;
     for (int64_t t = 0; t < a.poses && keep; ++t) {
-      const float* w = a.traj + (i * a.poses + t) * 3;
-      const double p[3] = {w[0], w[1], a.ground_z};
+      const double p[3] = {w[t * 3], w[t * 3 + 1], a.ground_z};
       bool drivable = true;
-      if (project_to_mask(a, p, &drivable) && !drivable) keep = 0;
+      if (project_to_mask(a, p, &drivable)) {
+        informative = 1;
+        if (!drivable) keep = 0;
+      }
     }
     a.keep[i] = keep;
+    if (a.informative) a.informative[i] = informative;
   }
 }
 
 namespace {
 
-bool beats(float ri, float rj) { return ri > rj || (rj != rj && ri == ri); }
+bool beats(float ri, float rj) { return ri > rj; }
+
+bool valid_candidate(const ChooseCandidateArgs& a, int64_t i) {
+  if (!std::isfinite(a.rank[i])) return false;
+  const float* w = a.traj + i * a.poses * 3;
+  for (int64_t j = 0; j < a.poses * 3; ++j)
+    if (!std::isfinite(w[j])) return false;
+  const float* s = a.scores ? a.scores + i * a.metrics : nullptr;
+  for (int32_t m = 0; s && m < a.metrics; ++m)
+    if (!std::isfinite(s[m])) return false;
+  return true;
+}
 
 }  // namespace
 
 void choose_candidate_scalar(const ChooseCandidateArgs& a, ThreadSlice ts) {
   if (ts.ith != 0) return;
-  int32_t kept = 0;
-  for (int64_t i = 0; i < a.candidates; ++i) kept += a.keep[i] ? 1 : 0;
-  const bool all_dropped = kept == 0;
-  auto eligible = [&](int64_t i) { return all_dropped || a.keep[i] != 0; };
+  int32_t kept = 0, valid = 0, informative = 0;
+  for (int64_t i = 0; i < a.candidates; ++i) {
+    const bool v = valid_candidate(a, i);
+    valid += v ? 1 : 0;
+    kept += v && a.keep[i] ? 1 : 0;
+    informative += a.informative && a.informative[i] ? 1 : 0;
+  }
+  const bool all_dropped = kept == 0 && valid > 0;
+  auto eligible = [&](int64_t i) { return (all_dropped || a.keep[i] != 0) && valid_candidate(a, i); };
   int64_t best = -1;
   for (int64_t i = 0; i < a.candidates; ++i) {
     if (eligible(i) && (best < 0 || beats(a.rank[i], a.rank[best]))) best = i;
   }
+  const float nan = std::numeric_limits<float>::quiet_NaN();
   a.index[0] = static_cast<int32_t>(best);
-  a.score[0] = best >= 0 ? a.rank[best] : 0.0f;
+  a.score[0] = best >= 0 ? a.rank[best] : nan;
   for (int64_t k = 0; k < a.poses * 3; ++k)
-    a.trajectory[k] = best >= 0 ? a.traj[best * a.poses * 3 + k] : 0.0f;
+    a.trajectory[k] = best >= 0 ? a.traj[best * a.poses * 3 + k] : nan;
   a.counts[0] = kept;
-  a.counts[1] = static_cast<int32_t>(a.candidates) - kept;
+  a.counts[1] = valid - kept;
   a.all_dropped[0] = all_dropped ? 1 : 0;
+  if (a.status) {
+    a.status[0] = static_cast<int32_t>(best >= 0 ? ChoiceStatus::ok : ChoiceStatus::no_valid_candidate);
+    a.status[1] = valid;
+    a.status[2] = informative;
+  }
   // Top-k by repeated selection: the n-th best is the best of those ranked below the (n-1)-th, in
   // the order "beats, then lower index".
   for (int32_t n = 0; n < a.topk; ++n) {

@@ -196,7 +196,10 @@ TEST(OpShapes, ChooseCandidateNeedsOneKeepFlagPerCandidate) {
   const int rank = g.add_input("rank", DType::f32, {6});
   const int keep = g.add_input("keep", DType::u8, {5});
   const int traj = g.add_input("traj", DType::f32, {6, 8, 3});
-  g.add_node("choose_candidate", "choice", {rank, keep, traj}, {{"topk", attr_int(2)}}, 6);
+  const int scores = g.add_input("scores", DType::f32, {6, 8});
+  const int informative = g.add_input("informative", DType::u8, {6});
+  g.add_node("choose_candidate", "choice", {rank, keep, traj, scores, informative},
+             {{"topk", attr_int(2)}}, 7);
   expect_rejected(std::move(g), "choice", "keep 'keep'");
 }
 
@@ -206,7 +209,8 @@ TEST(OpShapes, ProjectionFilterCameraMustBeAConstant) {
   const int mask = g.add_input("mask", DType::f32, {4, 8});
   const int cam = g.add_input("camera", DType::f32, {23});
   g.mark_output(
-      g.add_node("projection_filter", "filter", {traj, mask, cam}, {{"ground_z", attr_float(0.0)}}),
+      g.add_node("projection_filter", "filter", {traj, mask, cam}, {{"ground_z", attr_float(0.0)}},
+                 2),
       "keep");
   expect_rejected(std::move(g), "filter", "compile-time constant");
 }

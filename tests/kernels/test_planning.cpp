@@ -182,9 +182,10 @@ struct FilterFixture {
     return true;
   }
   std::vector<uint8_t> run(const std::vector<float>& traj, const std::vector<float>& logits,
-                           const std::vector<uint8_t>* bytes) const {
+                           const std::vector<uint8_t>* bytes,
+                           std::vector<uint8_t>* informative = nullptr) const {
     const int64_t V = static_cast<int64_t>(traj.size() / 24);
-    std::vector<uint8_t> keep(static_cast<size_t>(V), 7);
+    std::vector<uint8_t> keep(static_cast<size_t>(V), 7), info(static_cast<size_t>(V), 7);
     ProjectionFilterArgs a;
     a.candidates = V;
     a.poses = 8;
@@ -195,7 +196,9 @@ struct FilterFixture {
     a.mask_logits = bytes ? nullptr : logits.data();
     a.mask = bytes ? bytes->data() : nullptr;
     a.keep = keep.data();
+    a.informative = info.data();
     for (int ith = 0; ith < 3; ++ith) projection_filter_scalar(a, {ith, 3});
+    if (informative) *informative = info;
     return keep;
   }
 };
@@ -256,24 +259,64 @@ TEST(ProjectionFilter, PixelOfEveryPointMatchesADoublePrecisionProjection) {
   }
 }
 
+TEST(ProjectionFilter, ReportsWhichCandidatesHadAnInformativePoint) {
+  const FilterFixture f;
+  std::vector<float> traj;
+  traj = straight(traj, 3, 1, 0);     // in view
+  traj = straight(traj, -20, 1, 0);   // behind the camera
+  traj = straight(traj, 10, 0, 100);  // outside the image
+  const std::vector<float> logits(static_cast<size_t>(f.mh * f.mw), 1.0f);
+  std::vector<uint8_t> informative;
+  EXPECT_EQ(f.run(traj, logits, nullptr, &informative), (std::vector<uint8_t>{1, 1, 1}));
+  EXPECT_EQ(informative, (std::vector<uint8_t>{1, 0, 0}));
+}
+
+TEST(ProjectionFilter, ACandidateWithANonFiniteWaypointIsDroppedNotUninformative) {
+  const FilterFixture f;
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  const float inf = std::numeric_limits<float>::infinity();
+  std::vector<float> traj;
+  for (int c = 0; c < 4; ++c) traj = straight(traj, -20, 1, 0);  // behind: would say nothing
+  traj[0] = nan;            // x of candidate 0
+  traj[24 + 7 * 3 + 1] = inf;  // y of candidate 1's last pose
+  traj[48 + 2] = -inf;      // heading of candidate 2
+  const std::vector<float> logits(static_cast<size_t>(f.mh * f.mw), 1.0f);
+  std::vector<uint8_t> informative;
+  EXPECT_EQ(f.run(traj, logits, nullptr, &informative), (std::vector<uint8_t>{0, 0, 0, 1}));
+  EXPECT_EQ(informative, (std::vector<uint8_t>{0, 0, 0, 0}));
+}
+
 struct Choice {
-  int32_t index = -9, counts[2] = {-9, -9}, all_dropped = -9;
+  int32_t index = -9, counts[2] = {-9, -9}, all_dropped = -9, status[3] = {-9, -9, -9};
   float score = -9, traj[24] = {};
   std::vector<int32_t> topk;
 };
 
-Choice choose(const std::vector<float>& rank, const std::vector<uint8_t>& keep, int32_t k) {
+constexpr int32_t kMetrics = 3;
+
+// rank[i] and keep[i] per candidate; the trajectories count up from 0; sub-scores are 0.5 unless
+// `scores` gives them; every candidate is informative unless `informative` says otherwise.
+Choice choose(const std::vector<float>& rank, const std::vector<uint8_t>& keep, int32_t k,
+              std::vector<float> traj = {}, std::vector<float> scores = {},
+              std::vector<uint8_t> informative = {}) {
   const int64_t V = static_cast<int64_t>(rank.size());
-  std::vector<float> traj(static_cast<size_t>(V * 24));
-  for (size_t i = 0; i < traj.size(); ++i) traj[i] = static_cast<float>(i);
+  if (traj.empty()) {
+    traj.resize(static_cast<size_t>(V * 24));
+    for (size_t i = 0; i < traj.size(); ++i) traj[i] = static_cast<float>(i);
+  }
+  if (scores.empty()) scores.assign(static_cast<size_t>(V * kMetrics), 0.5f);
+  if (informative.empty()) informative.assign(static_cast<size_t>(V), 1);
   Choice c;
   c.topk.assign(static_cast<size_t>(k), -9);
   ChooseCandidateArgs a;
   a.candidates = V;
   a.poses = 8;
+  a.metrics = kMetrics;
   a.rank = rank.data();
   a.keep = keep.data();
   a.traj = traj.data();
+  a.scores = scores.data();
+  a.informative = informative.data();
   a.topk = k;
   a.index = &c.index;
   a.trajectory = c.traj;
@@ -281,6 +324,7 @@ Choice choose(const std::vector<float>& rank, const std::vector<uint8_t>& keep, 
   a.counts = c.counts;
   a.all_dropped = &c.all_dropped;
   a.topk_index = c.topk.data();
+  a.status = c.status;
   for (int ith = 0; ith < 2; ++ith) choose_candidate_scalar(a, {ith, 2});
   return c;
 }
@@ -297,6 +341,9 @@ TEST(ChooseCandidate, BestKeptCandidateLowestIndexOnTies) {
   EXPECT_EQ(c.counts[1], 1);
   EXPECT_EQ(c.all_dropped, 0);
   EXPECT_EQ(c.topk, (std::vector<int32_t>{1, 3, 5, 2}));
+  EXPECT_EQ(c.status[0], static_cast<int32_t>(ChoiceStatus::ok));
+  EXPECT_EQ(c.status[1], 6);
+  EXPECT_EQ(c.status[2], 6);
 }
 
 TEST(ChooseCandidate, WhenEveryCandidateIsDroppedNoneIs) {
@@ -309,11 +356,54 @@ TEST(ChooseCandidate, WhenEveryCandidateIsDroppedNoneIs) {
   EXPECT_EQ(c.topk, (std::vector<int32_t>{2, 1, 0, -1, -1}));
 }
 
-TEST(ChooseCandidate, NaNRanksBelowEveryNumber) {
+TEST(ChooseCandidate, NonFiniteCandidatesAreNeverKeptOrChosen) {
   const float nan = std::numeric_limits<float>::quiet_NaN();
-  const Choice c = choose({nan, -std::numeric_limits<float>::infinity(), nan}, {1, 1, 1}, 3);
+  const float inf = std::numeric_limits<float>::infinity();
+  // Candidate 0: NaN rank; 1: the best rank but a NaN waypoint; 2: an inf sub-score; 3: -inf
+  // rank; 4: finite and lowest; 5: finite.
+  const std::vector<float> rank = {nan, 9.0f, 8.0f, -inf, 1.0f, 2.0f};
+  std::vector<float> traj(6 * 24, 1.0f);
+  traj[24 + 5] = nan;
+  std::vector<float> scores(6 * kMetrics, 0.5f);
+  scores[2 * kMetrics + 1] = inf;
+  const Choice c = choose(rank, {1, 1, 1, 1, 1, 1}, 6, traj, scores);
+  EXPECT_EQ(c.index, 5);
+  EXPECT_EQ(c.score, 2.0f);
+  EXPECT_EQ(c.topk, (std::vector<int32_t>{5, 4, -1, -1, -1, -1}));
+  EXPECT_EQ(c.counts[0], 2);  // valid and kept
+  EXPECT_EQ(c.counts[1], 0);  // valid and dropped
+  EXPECT_EQ(c.status[0], static_cast<int32_t>(ChoiceStatus::ok));
+  EXPECT_EQ(c.status[1], 2);
+}
+
+TEST(ChooseCandidate, AllDroppedConsidersOnlyTheValidCandidates) {
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  const Choice c = choose({nan, 3.0f, 2.0f}, {0, 0, 0}, 3);
+  EXPECT_EQ(c.all_dropped, 1);
   EXPECT_EQ(c.index, 1);
-  EXPECT_EQ(c.topk, (std::vector<int32_t>{1, 0, 2}));
+  EXPECT_EQ(c.topk, (std::vector<int32_t>{1, 2, -1}));
+  EXPECT_EQ(c.counts[1], 2);
+}
+
+TEST(ChooseCandidate, NoValidCandidateGivesNoChoiceAndAFailedStatus) {
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  std::vector<float> traj(2 * 24, nan);
+  const Choice c = choose({1.0f, 2.0f}, {1, 1}, 2, traj);
+  EXPECT_EQ(c.index, -1);
+  EXPECT_TRUE(std::isnan(c.score));
+  for (float v : c.traj) EXPECT_TRUE(std::isnan(v));
+  EXPECT_EQ(c.topk, (std::vector<int32_t>{-1, -1}));
+  EXPECT_EQ(c.all_dropped, 0);
+  EXPECT_EQ(c.counts[0], 0);
+  EXPECT_EQ(c.counts[1], 0);
+  EXPECT_EQ(c.status[0], static_cast<int32_t>(ChoiceStatus::no_valid_candidate));
+  EXPECT_EQ(c.status[1], 0);
+}
+
+TEST(ChooseCandidate, CountsTheCandidatesTheFilterCouldJudge) {
+  const Choice c = choose({1.0f, 2.0f, 3.0f}, {1, 1, 1}, 1, {}, {}, {0, 1, 0});
+  EXPECT_EQ(c.status[2], 1);
+  EXPECT_EQ(choose({1.0f, 2.0f}, {1, 1}, 1, {}, {}, {0, 0}).status[2], 0);
 }
 
 }  // namespace
