@@ -10,6 +10,7 @@
 #include "kernels/arbiter/arbiter.h"
 #include "kernels/core/error.h"
 #include "kernels/math/sincos_f64.h"
+#include "runtime/input_limits.h"
 
 namespace dvr {
 
@@ -84,6 +85,7 @@ std::unique_ptr<Planner> Planner::create(const std::string& path, const PlannerO
     so.branches = rate == VlaRate::off ? Branches::e2e : Branches::all;
     if (!diffvla) so.branches = Branches::all;
     p->cycle_->compile(so);
+    p->bind_checked_inputs();
     return p;
   }
 
@@ -129,9 +131,20 @@ std::unique_ptr<Planner> Planner::create(const std::string& path, const PlannerO
   p->vla_command_out_ = static_cast<const int32_t*>(p->vla_->output("vla.command").data);
   std::fill(p->vla_trajectory_in_, p->vla_trajectory_in_ + 24, 0.0f);
   *p->vla_available_in_ = 0;
+  p->bind_checked_inputs();
   Planner* self = p.get();
   p->worker_ = std::thread([self] { self->worker_loop(); });
   return p;
+}
+
+void Planner::bind_checked_inputs() {
+  const std::vector<std::string> names = cycle_->input_names();
+  if (std::find(names.begin(), names.end(), "ego_status") == names.end()) return;
+  TensorRef ego = cycle_->input("ego_status");
+  if (ego.numel() != kEgoStatusValues)
+    throw Error("planner: the plan's ego_status has " + std::to_string(ego.numel()) +
+                " values, not " + std::to_string(kEgoStatusValues));
+  ego_status_in_ = ego.f32();
 }
 
 Planner::~Planner() {
@@ -208,6 +221,16 @@ void Planner::wait_vla_idle() {
 
 void Planner::run_cycle(const CycleInfo& info) {
   usage_ = VlaUsage{};
+  input_error_.clear();
+  if (ego_status_in_) {
+    std::string why = check_ego_status(ego_status_in_);
+    if (!why.empty()) {
+      // Nothing runs on refused inputs: no cycle plan, no VLA pass started from them.
+      input_error_ = "ego_status: " + why + ": the cycle was not run";
+      ++cycle_count_;
+      return;
+    }
+  }
   if (rate_ == VlaRate::every_cycle) {
     usage_.available = true;
     usage_.input_cycle = cycle_count_;
@@ -254,12 +277,21 @@ void Planner::run_cycle(const CycleInfo& info) {
 }
 
 PlanningResult Planner::read_result() const {
-  const int choice = cycle_->plan().graph().find_tensor("choice.index");
   PlanningResult r;
-  if (choice >= 0)
+  if (!input_error_.empty()) {
+    r.status = CycleStatus::invalid_input;
+    r.status_reason = input_error_;
+    r.vla.rate = vla_rate_name(rate_);
+    apply_output_contract(&r);
+    return r;
+  }
+  const int choice = cycle_->plan().graph().find_tensor("choice.index");
+  if (choice >= 0) {
     r = read_planning_result(*cycle_);
-  else
+  } else {
     read_vla_outcome(*cycle_, &r);
+    apply_output_contract(&r);
+  }
   r.vla.rate = vla_rate_name(rate_);
   if (rate_ == VlaRate::asynchronous) {
     r.vla.command = used_command_ >= 0 && used_command_ < kNavigationCommands

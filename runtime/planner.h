@@ -97,13 +97,16 @@ class Planner {
   // Arena bytes of every plan together.
   uint64_t arena_bytes() const;
 
-  // One planning cycle on the inputs bound to cycle(). Asynchronously: hands these inputs to the
-  // worker when it is idle and a pass is due, then binds the latest VLA result (re-expressed at
-  // info.pose) or marks it unavailable, and runs the cycle plan.
+  // One planning cycle on the inputs bound to cycle(). First the bound inputs are validated
+  // (ego_status: runtime/input_limits.h); a cycle whose inputs fail is not run, and its result has
+  // status invalid_input. Asynchronously: hands these inputs to the worker when it is idle and a
+  // pass is due, then binds the latest VLA result (re-expressed at info.pose) or marks it
+  // unavailable, and runs the cycle plan.
   void run_cycle(const CycleInfo& info);
   const VlaUsage& last_vla_usage() const { return usage_; }
   // The last cycle's result: read_planning_result of the cycle plan, with the VLA trajectory the
-  // arbiter saw and, asynchronously, which VLA result that was.
+  // arbiter saw and, asynchronously, which VLA result that was. Its status says whether it holds a
+  // plan (the output contract: runtime/planning_result.h).
   PlanningResult read_result() const;
   // Blocks until no VLA pass is running.
   void wait_vla_idle();
@@ -113,6 +116,7 @@ class Planner {
   Planner() = default;
   void worker_loop();
   void start_pass(const CycleInfo& info);
+  void bind_checked_inputs();
 
   struct VlaResult {
     std::array<float, 24> trajectory{};
@@ -153,6 +157,8 @@ class Planner {
   const float* vla_trajectory_out_ = nullptr;  // the VLA plan's outputs
   const int32_t* vla_command_out_ = nullptr;
   int32_t used_command_ = -1;  // vla.command of the result the last cycle used
+  const float* ego_status_in_ = nullptr;  // the cycle plan's ego_status input, when it has one
+  std::string input_error_;    // why the last cycle's inputs were refused (empty: they were not)
   std::array<float, 24> bound_trajectory_{};  // what the last cycle bound
 };
 

@@ -1,9 +1,12 @@
 #include "runtime/planning_result.h"
 
+#include <cmath>
 #include <cstring>
+#include <limits>
 
 #include "graph/json.h"
 #include "kernels/core/error.h"
+#include "kernels/planning/planning.h"
 #include "runtime/session.h"
 
 namespace dvr {
@@ -15,7 +18,44 @@ const T* out_ptr(const Session& s, const std::string& name) {
   return static_cast<const T*>(s.output(name).data);
 }
 
+bool has_output(const Session& s, const char* name) {
+  const int t = s.plan().graph().find_tensor(name);
+  return t >= 0 && s.plan().graph().tensor(t).role == TensorRole::output;
+}
+
+void fail(PlanningResult* r, CycleStatus status, const std::string& reason) {
+  if (!r->ok()) return;  // the first cause stays
+  r->status = status;
+  r->status_reason = reason;
+}
+
 }  // namespace
+
+const char* cycle_status_name(CycleStatus s) {
+  switch (s) {
+    case CycleStatus::ok: return "ok";
+    case CycleStatus::invalid_input: return "invalid_input";
+    case CycleStatus::no_valid_candidate: return "no_valid_candidate";
+    case CycleStatus::filter_inactive: return "filter_inactive";
+    case CycleStatus::non_finite_plan: return "non_finite_plan";
+  }
+  return "?";
+}
+
+void apply_output_contract(PlanningResult* r) {
+  bool finite = !r->trajectory.empty();
+  for (const auto& q : r->trajectory)
+    for (float v : q) finite = finite && std::isfinite(v);
+  const bool scored = r->source != "vla" || r->vla.scored;  // an unscored VLA trajectory has none
+  if (!finite || (scored && !std::isfinite(r->chosen_score)))
+    fail(r, CycleStatus::non_finite_plan,
+         "the chosen trajectory or its score is not finite: no plan is returned");
+  if (r->ok()) return;
+  r->source = "none";
+  r->chosen_index = -1;
+  r->chosen_score = std::numeric_limits<float>::quiet_NaN();
+  r->trajectory.clear();
+}
 
 PlanningResult read_planning_result(const Session& s) {
   PlanningResult r;
@@ -52,9 +92,26 @@ PlanningResult read_planning_result(const Session& s) {
     c.kept = keep[i] != 0;
     r.topk.push_back(std::move(c));
   }
+  r.candidates = static_cast<int>(V);
   r.arbiter_reason = "no VLA trajectory available: the E2E choice is returned";
   r.e2e_score = r.chosen_score;
+  if (has_output(s, "choice.status")) {
+    const int32_t* st = out_ptr<int32_t>(s, "choice.status");
+    r.valid = st[1];
+    r.informative = st[2];
+    const std::string of = " of the " + std::to_string(V) + " candidates";
+    if (st[0] != static_cast<int32_t>(ChoiceStatus::ok))
+      fail(&r, CycleStatus::no_valid_candidate,
+           "none" + of + " has finite waypoints, sub-scores and score: no plan is returned");
+    else if (r.informative == 0)
+      fail(&r, CycleStatus::filter_inactive,
+           "the drivable-area filter could judge none" + of +
+               " (no waypoint projects into the mask of camera " +
+               s.model().get_string("diffvla_pp.e2e.drivable.camera") +
+               "): the filter is effectively off, so no plan is returned");
+  }
   read_vla_outcome(s, &r);
+  apply_output_contract(&r);
   return r;
 }
 
@@ -108,11 +165,18 @@ std::string planning_result_json(const Session& s, const PlanningResult& r,
   j.begin_object();
   j.key("model").value(s.model().path());
   j.key("config").value(s.model().get_string("diffvla_pp.config"));
-  j.key("chosen").begin_object();
-  j.key("source").value(r.source).key("index").value(r.chosen_index).key("score").value(r.chosen_score);
-  j.key("trajectory");
-  traj(r.trajectory);
-  j.end_object();
+  j.key("status").begin_object().key("code").value(cycle_status_name(r.status));
+  j.key("ok").value(r.ok()).key("reason").value(r.status_reason).end_object();
+  j.key("chosen");
+  if (r.ok()) {
+    j.begin_object();
+    j.key("source").value(r.source).key("index").value(r.chosen_index).key("score").value(r.chosen_score);
+    j.key("trajectory");
+    traj(r.trajectory);
+    j.end_object();
+  } else {
+    j.null();
+  }
   write_arbiter_json(j, r);
   j.key("metrics").begin_array();
   for (const std::string& m : r.metrics) j.value(m);
@@ -129,7 +193,8 @@ std::string planning_result_json(const Session& s, const PlanningResult& r,
   }
   j.end_array();
   j.key("filter").begin_object().key("kept").value(r.kept).key("dropped").value(r.dropped);
-  j.key("all_dropped").value(r.all_dropped).end_object();
+  j.key("all_dropped").value(r.all_dropped).key("candidates").value(r.candidates);
+  j.key("valid").value(r.valid).key("informative").value(r.informative).end_object();
   j.key("latency_ms").begin_object().key("cycle").value(cycle_ms);
   for (const StageTime& t : stages) j.key(t.stage).value(t.ms);
   j.end_object();

@@ -43,23 +43,48 @@ struct VlaOutcome {
   bool stale = false;
 };
 
+// The output contract (ARCHITECTURE §11, weights/E2E.md "Output contract"): a cycle returns a plan
+// only with status ok; otherwise `trajectory` is empty, `chosen_index` is -1 and `status_reason`
+// says why.
+enum class CycleStatus : uint8_t {
+  ok = 0,
+  invalid_input = 1,       // an input failed validation (e.g. a non-finite ego status): not run
+  no_valid_candidate = 2,  // every E2E candidate has a non-finite waypoint, sub-score or score
+  filter_inactive = 3,     // the drivable-area filter could judge no candidate
+  non_finite_plan = 4,     // the chosen trajectory or its score is not finite
+};
+const char* cycle_status_name(CycleStatus s);
+// The exit code of `diffvla run` for a failed cycle (0 ok, 1 error, 2 usage).
+constexpr int kFailedCycleExitCode = 3;
+
 struct PlanningResult {
-  std::string source = "e2e";  // which branch the chosen trajectory came from
+  CycleStatus status = CycleStatus::ok;
+  std::string status_reason;  // empty when ok
+  bool ok() const { return status == CycleStatus::ok; }
+  std::string source = "e2e";  // which branch the chosen trajectory came from ("none": failed)
   std::string arbiter_reason;
   int chosen_index = -1;
   float chosen_score = 0;
   std::vector<std::array<float, 3>> trajectory;
   std::vector<std::string> metrics;
   std::vector<Candidate> topk;
-  int kept = 0, dropped = 0;
+  int kept = 0, dropped = 0;  // valid candidates the filter kept / dropped
   bool all_dropped = false;
+  int candidates = 0;         // the vocabulary size
+  int valid = 0;              // candidates with finite waypoints, sub-scores and score
+  int informative = 0;        // candidates with a waypoint the filter could judge
   bool vla_available = false;
   float e2e_score = 0;  // s^E2E: the best surviving E2E entry's ranking score
   VlaOutcome vla;
 };
 
-// Reads the choice and the top-k candidates from a session that ran an E2E plan.
+// Reads the choice and the top-k candidates from a session that ran an E2E plan, and applies the
+// output contract (apply_output_contract).
 PlanningResult read_planning_result(const Session& session);
+
+// Fails `r` (when still ok) if its chosen trajectory or score is not finite, and clears the plan of
+// a failed result. read_planning_result and Planner::read_result call it last.
+void apply_output_contract(PlanningResult* r);
 
 // The VLA part (runtime/vla_outcome.cpp): fills r->vla from a plan with the VLA branch and, when
 // the plan arbitrates, the chosen trajectory, its source, score and the arbiter's reason.

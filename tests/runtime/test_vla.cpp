@@ -5,6 +5,8 @@
 // VLA trajectory gets the E2E branch's scores for it; a shorter command prompt gives the bits of an
 // unpadded sequence; the arbiter's fallbacks; the staleness limit and the ego-motion transform.
 #include <gtest/gtest.h>
+
+#include <limits>
 #include <unistd.h>
 
 #include <cmath>
@@ -441,6 +443,39 @@ TEST(Planner, WithoutTheVlaTheE2EPlanRunsAlone) {
   const PlanningResult r = p->read_result();
   EXPECT_EQ(r.source, "e2e");
   EXPECT_FALSE(r.vla.scored);
+}
+
+TEST(Planner, ACycleWithANonFiniteOrImplausibleEgoStatusFailsWithoutRunning) {
+  REQUIRE_MODEL();
+  for (VlaRate rate : {VlaRate::every_cycle, VlaRate::asynchronous, VlaRate::off}) {
+    PlannerOptions o = rate == VlaRate::asynchronous ? async_options(1000, 500) : PlannerOptions{};
+    o.session.threads = 2;
+    o.vla = rate;
+    auto p = Planner::create(model_path(), o);
+    bind_inputs(p->cycle(), 1, kStraight);
+    float* ego = p->cycle().input("ego_status").f32();
+    for (const auto& bad : {std::make_pair(13, std::numeric_limits<float>::infinity()),
+                            std::make_pair(4, std::numeric_limits<float>::quiet_NaN()),
+                            std::make_pair(30, 1e3f),   // t-3 ax far past 50 m/s^2
+                            std::make_pair(0, 1.0f)}) {  // two commands at t
+      const float keep = ego[bad.first];
+      ego[bad.first] = bad.second;
+      p->run_cycle({0, {}});
+      const PlanningResult r = p->read_result();
+      EXPECT_EQ(r.status, CycleStatus::invalid_input) << vla_rate_name(rate) << " " << bad.first;
+      EXPECT_NE(r.status_reason.find("ego_status"), std::string::npos) << r.status_reason;
+      EXPECT_TRUE(r.trajectory.empty());
+      EXPECT_EQ(r.chosen_index, -1);
+      EXPECT_EQ(r.source, "none");
+      EXPECT_FALSE(p->last_vla_usage().pass_running) << "a VLA pass started from refused inputs";
+      ego[bad.first] = keep;
+    }
+    p->run_cycle({0, {}});
+    const PlanningResult r = p->read_result();
+    EXPECT_TRUE(r.ok()) << r.status_reason;
+    EXPECT_EQ(r.trajectory.size(), 8u);
+    p->wait_vla_idle();
+  }
 }
 
 }  // namespace
