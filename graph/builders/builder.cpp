@@ -3,7 +3,43 @@
 #include "kernels/core/error.h"
 #include "kernels/gemm/gemm_f32.h"
 
+#include <cmath>
+#include <cstdio>
+
 namespace dvr {
+
+namespace {
+
+float checked_float(const ModelFile& model, const std::string& what, double v, double lo, double hi) {
+  const float f = static_cast<float>(v);
+  if (!std::isfinite(f) || !(f >= lo && f <= hi)) {
+    char buf[256];
+    std::snprintf(buf, sizeof buf, "%s = %.9g is %s [%g, %g]", what.c_str(), static_cast<double>(f),
+                  std::isfinite(f) ? "outside the plausible range" : "not finite as f32; the range is",
+                  lo, hi);
+    throw Error(model.path() + ": " + buf);
+  }
+  return f;
+}
+
+}  // namespace
+
+float hyper_float(const ModelFile& model, const std::string& key, double lo, double hi) {
+  return checked_float(model, key, model.get_float(key), lo, hi);
+}
+
+float hyper_float(const ModelFile& model, const std::string& key, double lo, double hi, double def) {
+  return checked_float(model, key, model.get_float(key, def), lo, hi);
+}
+
+std::vector<float> hyper_floats(const ModelFile& model, const std::string& key, double lo,
+                                double hi) {
+  std::vector<float> out;
+  const std::vector<double> v = model.get_float_array(key);
+  for (size_t i = 0; i < v.size(); ++i)
+    out.push_back(checked_float(model, key + "[" + std::to_string(i) + "]", v[i], lo, hi));
+  return out;
+}
 
 int add_checked_weight(Graph& g, const ModelFile& model, const std::string& name, DType dtype,
                        const std::vector<int64_t>& shape, const std::string& layout) {

@@ -75,6 +75,15 @@ Graph build_mlp(const ModelFile& model);
 int add_checked_weight(Graph& g, const ModelFile& model, const std::string& name, DType dtype,
                        const std::vector<int64_t>& shape, const std::string& layout = "row_major");
 
+// A real hyper-parameter as f32, finite and within [lo, hi] (the plausible range the component's
+// builder documents); throws dvr::Error naming the key, its value and the range. The overload with
+// `def` is for optional keys.
+float hyper_float(const ModelFile& model, const std::string& key, double lo, double hi);
+float hyper_float(const ModelFile& model, const std::string& key, double lo, double hi, double def);
+// Every element of an f32 array hyper-parameter, each checked as hyper_float does.
+std::vector<float> hyper_floats(const ModelFile& model, const std::string& key, double lo,
+                                double hi);
+
 // The bytes of `v`, for Graph::add_constant.
 template <class T>
 std::vector<unsigned char> as_bytes(const std::vector<T>& v) {

@@ -69,12 +69,6 @@ void check_range(const Hyper& h, const std::string& key, int64_t v, int64_t lo, 
                std::to_string(lo) + ", " + std::to_string(hi) + "]");
 }
 
-std::vector<float> floats(const ModelFile& m, const std::string& key) {
-  std::vector<float> v;
-  for (double x : m.get_float_array(key)) v.push_back(static_cast<float>(x));
-  return v;
-}
-
 Hyper read_hyper(const ModelFile& m) {
   Hyper h;
   h.path = m.path();
@@ -97,7 +91,9 @@ Hyper read_hyper(const ModelFile& m) {
   const std::vector<int64_t> in = geta("input_size", 2, 1, 1 << 14);
   h.in_h = in[0];
   h.in_w = in[1];
-  const std::vector<float> mean = floats(m, k + "image_mean"), stddev = floats(m, k + "image_std");
+  // On the 0-255 pixel scale (weights/E2E.md).
+  const std::vector<float> mean = hyper_floats(m, k + "image_mean", 0, 255),
+                           stddev = hyper_floats(m, k + "image_std", 1e-3, 255);
   if (mean.size() != 3 || stddev.size() != 3)
     bad(h, "diffvla_pp.e2e.image_mean and image_std must hold 3 values");
   for (int c = 0; c < 3; ++c) {
@@ -130,14 +126,13 @@ Hyper read_hyper(const ModelFile& m) {
   const std::vector<int64_t> bev = geta("bev.size", 2, 1, 4096);
   h.bev_rows = bev[0];
   h.bev_cols = bev[1];
-  h.extent = static_cast<float>(m.get_float(k + "bev.extent_m"));
-  if (!(h.extent > 0)) bad(h, "diffvla_pp.e2e.bev.extent_m must be positive");
+  h.extent = hyper_float(m, k + "bev.extent_m", 1, 1000);
   h.enc_layers = geti("encoder.layers", 1, 64);
   h.enc_heads = geti("encoder.heads", 1, 64);
   h.enc_self_points = geti("encoder.self_points", 1, kMsdaMaxSamplesPerHead);
   h.enc_cross_points = geti("encoder.cross_points", 1, kMsdaMaxSamplesPerHead);
   h.enc_ffn = geti("encoder.ffn_dim", 1, kMaxDim);
-  h.pillar_z = floats(m, k + "encoder.pillar_z_m");
+  h.pillar_z = hyper_floats(m, k + "encoder.pillar_z_m", -20, 50);
   if (h.pillar_z.empty() || h.pillar_z.size() > 64)
     bad(h, "diffvla_pp.e2e.encoder.pillar_z_m must hold 1 to 64 heights");
   h.agents = geti("agents.queries", 1, 1 << 16);
@@ -150,7 +145,7 @@ Hyper read_hyper(const ModelFile& m) {
   h.plan_heads = geti("plan.heads", 1, 64);
   h.plan_ffn = geti("plan.ffn_dim", 1, kMaxDim);
   h.metrics = m.get_string_array(k + "scorer.metrics");
-  h.metric_weights = floats(m, k + "scorer.weights");
+  h.metric_weights = hyper_floats(m, k + "scorer.weights", -1000, 1000);
   if (h.metrics.empty() || h.metrics.size() > 16 || h.metric_weights.size() != h.metrics.size())
     bad(h,
         "diffvla_pp.e2e.scorer.metrics and scorer.weights must hold the same number (1 to 16) of "
@@ -161,7 +156,7 @@ Hyper read_hyper(const ModelFile& m) {
   h.drv_channels = geta("drivable.channels", 0, 1, kMaxDim);
   if (h.drv_channels.empty()) bad(h, "diffvla_pp.e2e.drivable.channels is empty");
   h.drv_camera = m.get_string(k + "drivable.camera");
-  h.ground_z = static_cast<float>(m.get_float(k + "filter.ground_z_m", 0.0));
+  h.ground_z = hyper_float(m, k + "filter.ground_z_m", -20, 20, 0.0);
   h.topk = m.get_int(k + "topk", 8);
   check_range(h, "e2e.topk", h.topk, 1, std::min<int64_t>(h.vocab, 1024));
   return h;

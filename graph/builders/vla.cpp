@@ -93,12 +93,12 @@ VlaHyper read_vla_hyper(const ModelFile& m) {
   if (in.size() != 2 || in[0] != in[1])
     bad(h.path, k + "input_size must be a square (S, S)");
   h.S = range("input_size[0]", in[0], 1, 1 << 14);
-  const std::vector<double> mean = m.get_float_array(k + "image_mean");
-  const std::vector<double> stddev = m.get_float_array(k + "image_std");
+  const std::vector<float> mean = hyper_floats(m, k + "image_mean", 0, 255);
+  const std::vector<float> stddev = hyper_floats(m, k + "image_std", 1e-3, 255);
   if (mean.size() != 3 || stddev.size() != 3) bad(h.path, k + "image_mean and image_std hold 3 values");
   for (int c = 0; c < 3; ++c) {
-    h.mean[c] = static_cast<float>(mean[static_cast<size_t>(c)]);
-    h.stddev[c] = static_cast<float>(stddev[static_cast<size_t>(c)]);
+    h.mean[c] = mean[static_cast<size_t>(c)];
+    h.stddev[c] = stddev[static_cast<size_t>(c)];
     if (!(h.stddev[c] > 0)) bad(h.path, k + "image_std must be positive");
   }
   h.patch = geti("vision.patch_size", 1, 1024);
@@ -112,7 +112,7 @@ VlaHyper read_vla_hyper(const ModelFile& m) {
   if (tower != h.vision_layers + 1)
     bad(h.path, k + "vision.tower_layers must be vision.layers + 1 (the features are the "
                     "second-to-last block's output)");
-  h.vision_eps = static_cast<float>(m.get_float(k + "vision.norm_eps", 1e-5));
+  h.vision_eps = hyper_float(m, k + "vision.norm_eps", 1e-12, 0.1, 1e-5);
   h.adapter_hidden = geti("adapter.hidden", 1, kMaxDim);
   h.tokens = geti("adapter.tokens", 1, kMaxDim);
   h.projector_hidden = geti("projector.hidden", 1, kMaxDim);
@@ -130,9 +130,8 @@ VlaHyper read_vla_hyper(const ModelFile& m) {
   if (h.ffn % kQBlock) bad(h.path, k + "llm.ffn_dim must be a multiple of 32");
   h.vocab = geti("llm.vocab_size", 1, 1 << 24);
   h.max_positions = geti("llm.max_positions", 1, 1 << 20);
-  h.rms_eps = static_cast<float>(m.get_float(k + "llm.rms_norm_eps", 1e-5));
-  h.rope_theta = static_cast<float>(m.get_float(k + "llm.rope_theta", 10000.0));
-  if (!(h.rope_theta > 1)) bad(h.path, k + "llm.rope_theta must exceed 1");
+  h.rms_eps = hyper_float(m, k + "llm.rms_norm_eps", 1e-12, 0.1, 1e-5);
+  h.rope_theta = hyper_float(m, k + "llm.rope_theta", 2, 1e8, 10000.0);
   h.attn_layout = m.get_string(k + "llm.attn_weights");
   h.ffn_layout = m.get_string(k + "llm.ffn_weights");
   for (const std::string* l : {&h.attn_layout, &h.ffn_layout})
@@ -522,12 +521,11 @@ int VlaBuilder::trajectory() {
 void VlaBuilder::score_and_arbitrate(int traj, int available) {
   const std::string k = "diffvla_pp.e2e.";
   const int64_t d = m_.get_int(k + "dim");
-  const double extent = m_.get_float(k + "bev.extent_m");
+  const double extent = hyper_float(m_, k + "bev.extent_m", 1, 1000);
   const int64_t plan_heads = m_.get_int(k + "plan.heads");
   const int64_t plan_ffn = m_.get_int(k + "plan.ffn_dim");
   const std::vector<std::string>& metrics = m_.get_string_array(k + "scorer.metrics");
-  std::vector<float> metric_weights;
-  for (double w : m_.get_float_array(k + "scorer.weights")) metric_weights.push_back(static_cast<float>(w));
+  const std::vector<float> metric_weights = hyper_floats(m_, k + "scorer.weights", -1000, 1000);
   if (metrics.empty() || metrics.size() != metric_weights.size())
     bad(m_.path(), "diffvla_pp.e2e.scorer.metrics and scorer.weights differ in length");
   auto e2e_tensor = [&](const std::string& name) {
