@@ -11,7 +11,9 @@ target_link_libraries(dvr_scene PUBLIC dvr_runtime dvr_opencv)
 
 add_library(dvr_cli_options STATIC cli/args.cpp cli/options.cpp)
 dvr_project_target(dvr_cli_options)
+target_link_libraries(dvr_cli_options PUBLIC dvr_runtime)
 
 add_executable(diffvla cli/diffvla.cpp)
 dvr_project_target(diffvla)
 target_link_libraries(diffvla PRIVATE dvr_scene dvr_cli_options)
+target_compile_definitions(diffvla PRIVATE DVR_VERSION="${PROJECT_VERSION}")

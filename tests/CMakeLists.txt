@@ -128,6 +128,13 @@ if(NOT DVR_KERNELS_ONLY)
                      ${PROJECT_SOURCE_DIR}/tests/golden/e2e_tiny/scene
                      ${CMAKE_CURRENT_BINARY_DIR}/cli_run)
     set_tests_properties(test_cli_run PROPERTIES FIXTURES_REQUIRED vla_tiny_model)
+    add_test(NAME test_cli_fail_closed
+             COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/cli/test_cli_fail_closed.py
+                     $<TARGET_FILE:diffvla> ${CMAKE_CURRENT_BINARY_DIR}/vla_tiny_seed1.dvr
+                     ${PROJECT_SOURCE_DIR}/tests/golden/e2e_tiny/scene
+                     ${CMAKE_CURRENT_BINARY_DIR}/cli_fail_closed)
+    set_tests_properties(test_cli_fail_closed PROPERTIES FIXTURES_REQUIRED vla_tiny_model
+                         ENVIRONMENT "${_dvr_py_env}")
   endif()
   if(NOT CMAKE_CROSSCOMPILING_EMULATOR AND EXISTS "${DVR_VOCAB_DIR}/trajectory_anchors_32.npy")
     dvr_add_test(test_vla_golden runtime/test_vla_golden.cpp support/golden_compare.cpp)

@@ -21,6 +21,7 @@ Args::Args(const std::vector<std::string>& argv, const std::set<std::string>& fl
       value = name.substr(eq + 1);
       name = name.substr(0, eq);
     }
+    if (values_.count(name)) throw UsageError{"--" + name + " is given twice"};
     if (flags.count(name)) {
       if (inline_value) throw UsageError{"--" + name + " takes no value"};
       values_[name] = "1";
@@ -49,7 +50,9 @@ int Args::get_int(const std::string& name, int def) const {
   char* end = nullptr;
   errno = 0;
   const long x = std::strtol(v.c_str(), &end, 10);
-  if (v.empty() || *end != '\0' || errno == ERANGE || x < INT_MIN || x > INT_MAX)
+  const size_t digit = !v.empty() && v[0] == '-' ? 1 : 0;  // no spaces or '+' before the digits
+  if (v.size() <= digit || v[digit] < '0' || v[digit] > '9' || *end != '\0' || errno == ERANGE ||
+      x < INT_MIN || x > INT_MAX)
     throw UsageError{"--" + name + " expects an integer, got '" + v + "'"};
   return static_cast<int>(x);
 }

@@ -1,5 +1,7 @@
 // diffvla: the command-line tool. Subcommands: inspect, plan, gen, run, cpu.
 #include <omp.h>
+#include <sys/stat.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <chrono>
@@ -16,6 +18,7 @@
 #include "kernels/core/cpu_features.h"
 #include "kernels/core/error.h"
 #include "runtime/cli/args.h"
+#include "runtime/cli/options.h"
 #include "runtime/model_gen.h"
 #include "runtime/planner.h"
 #include "runtime/planning_result.h"
@@ -43,35 +46,27 @@ const char* kUsage =
     "      [--cycle-ms MS]               async: pace the --repeat cycles MS apart (default 100)\n"
     "  gen --config NAME --out FILE      write a synthetic model file (--seed N; --list shows configs)\n"
     "  cpu                               CPU features and the ISA levels this machine can run\n"
+    "  --version                         the tool's version and the model format it reads\n"
     "\n"
     "plan/run options:\n"
     "  --budget SIZE        memory budget (e.g. 64M, 1.5G); compilation fails if the plan needs more\n"
     "  --include-weights    count the memory-mapped weights against the budget\n"
-    "  --threads N          worker threads (default: all cores)\n"
+    "  --threads N          worker threads (default: the cores this process may run on)\n"
     "  --profile P          exact (default, bit-reproducible) or fast\n"
     "  --level L            force an ISA level (scalar, avx2, ...; default: the best supported)\n"
-    "  --profiling          time every node\n";
+    "  --profiling          time every node\n"
+    "  --no-verify          skip the tensor checksums (and the finiteness scan of the weights)\n"
+    "\n"
+    "Each option may be given once. Exit status: 0 a plan, 1 an error, 2 a malformed command line,\n"
+    "3 a cycle that failed the output contract (no plan: the status and reason are printed).\n";
 
-const std::set<std::string> kPlanFlags = {"include-weights", "profiling", "json", "no-verify"};
-const std::set<std::string> kPlanOptions = {"budget", "threads", "profile", "level"};
-
-SessionOptions session_options(const Args& a) {
-  SessionOptions o;
-  if (a.has("budget") && !parse_bytes(a.get("budget"), &o.budget_bytes))
-    throw UsageError{"--budget expects a size such as 512M or 2G, got '" + a.get("budget") + "'"};
-  o.budget_includes_weights = a.has("include-weights");
-  o.threads = a.get_int("threads", 0);
-  if (a.has("threads") && o.threads < 1) throw UsageError{"--threads must be at least 1"};
-  if (a.has("profile") && !parse_profile(a.get("profile"), &o.profile))
-    throw UsageError{"--profile must be exact or fast, got '" + a.get("profile") + "'"};
-  if (a.has("level")) {
-    Level l;
-    if (!parse_level(a.get("level"), &l))
-      throw UsageError{"unknown --level '" + a.get("level") + "' (levels: " + host_level_names() + ")"};
-    o.level = l;
-  }
-  o.profiling = a.has("profiling");
-  return o;
+void warn_oversubscription(const SessionOptions& so) {
+  const int cores = usable_cores();
+  if (so.threads > cores)
+    std::fprintf(stderr,
+                 "diffvla: warning: --threads %d exceeds the %d cores this process may run on; "
+                 "cycles will wait for descheduled threads\n",
+                 so.threads, cores);
 }
 
 std::string meta_value_str(const MetaValue& v) {
@@ -108,7 +103,7 @@ std::string meta_value_str(const MetaValue& v) {
 }
 
 int cmd_inspect(const std::vector<std::string>& argv) {
-  Args a(argv, {"no-verify"}, {});
+  const Args a = parse_command("inspect", argv);
   if (a.positional().size() != 1) throw UsageError{"inspect takes one model file"};
   OpenOptions oo;
   oo.verify_checksums = false;  // checked tensor by tensor below, so every mismatch is listed
@@ -148,16 +143,17 @@ int cmd_inspect(const std::vector<std::string>& argv) {
 }
 
 int cmd_plan(const std::vector<std::string>& argv) {
-  Args a(argv, kPlanFlags, kPlanOptions);
-  if (a.positional().size() != 1) throw UsageError{"plan takes one model file"};
+  const Args a = parse_command("plan", argv);
+  const SessionOptions so = session_options(a);
+  warn_oversubscription(so);
   auto s = Session::load(a.positional()[0], !a.has("no-verify"));
-  s->compile(session_options(a));
+  s->compile(so);
   std::fputs(a.has("json") ? s->plan().json().c_str() : s->plan().table().c_str(), stdout);
   return 0;
 }
 
 int cmd_gen(const std::vector<std::string>& argv) {
-  Args a(argv, {"list"}, {"config", "out", "seed"});
+  const Args a = parse_command("gen", argv);
   if (a.has("list")) {
     for (const GenConfig& c : gen_configs()) std::printf("%-12s %s\n", c.name.c_str(), c.description.c_str());
     return 0;
@@ -197,17 +193,6 @@ double timed_runs(const Session& s, int repeat, bool warm_up, const std::functio
   return total_ms[total_ms.size() / 2];
 }
 
-// --NAME as milliseconds >= 0, or `def` when absent.
-double option_ms(const Args& a, const std::string& name, double def) {
-  if (!a.has(name)) return def;
-  const std::string& text = a.get(name);
-  char* end = nullptr;
-  const double v = std::strtod(text.c_str(), &end);
-  if (end == text.c_str() || *end || !(v >= 0))
-    throw UsageError{"--" + name + " expects milliseconds >= 0, got '" + text + "'"};
-  return v;
-}
-
 void print_plan_summary(const Session& s, const SessionOptions& so, const std::string& model) {
   const Plan& p = s.plan();
   std::printf("model     %s (%s)\n", model.c_str(), s.model().get_string("diffvla_pp.config").c_str());
@@ -225,31 +210,6 @@ void write_text(const std::string& path, const std::string& text) {
   f << text;
   f.close();
   if (!f) throw Error("cannot write " + path);
-}
-
-PlannerOptions planner_options(const Args& a, const SessionOptions& so) {
-  PlannerOptions po;
-  po.session = so;
-  if (a.has("vla")) {
-    const std::string v = a.get("vla");
-    if (v == "every")
-      po.vla = VlaRate::every_cycle;
-    else if (v == "async")
-      po.vla = VlaRate::asynchronous;
-    else if (v == "off")
-      po.vla = VlaRate::off;
-    else
-      throw UsageError{"--vla must be every, async or off, got '" + v + "'"};
-  }
-  po.vla_every = a.get_int("vla-every", po.vla_every);
-  if (po.vla_every < 1) throw UsageError{"--vla-every must be at least 1"};
-  po.vla_threads = a.get_int("vla-threads", 0);
-  if (a.has("vla-threads") && po.vla_threads < 1) throw UsageError{"--vla-threads must be at least 1"};
-  po.staleness_ms = option_ms(a, "staleness", po.staleness_ms);
-  const bool async_only = a.has("vla-every") || a.has("vla-threads") || a.has("staleness") || a.has("cycle-ms");
-  if (async_only && po.vla != VlaRate::asynchronous)
-    throw UsageError{"--vla-every, --vla-threads, --staleness and --cycle-ms need --vla async"};
-  return po;
 }
 
 void print_vla_line(const PlanningResult& r) {
@@ -346,19 +306,26 @@ int run_scene(const Args& a, SessionOptions so, int repeat) {
   const PlanningResult r = planner->read_result();
   const std::vector<StageTime> stages = stage_times(s, node_ms);
 
-  if (r.source == "vla")
+  if (!r.ok())
+    std::printf("\ncycle     FAILED (%s): %s\n", cycle_status_name(r.status), r.status_reason.c_str());
+  else if (r.source == "vla")
     std::printf("\nchosen    the VLA trajectory, score %.6f\n", r.chosen_score);
   else
     std::printf("\nchosen    #%d from %s, score %.6f\n", r.chosen_index, r.source.c_str(), r.chosen_score);
-  std::printf("arbiter   %s\n", r.arbiter_reason.c_str());
-  print_vla_line(r);
-  std::printf("trajectory (x m, y m, heading rad) at 0.5 s steps:\n");
+  if (r.status != CycleStatus::invalid_input) {
+    std::printf("arbiter   %s\n", r.arbiter_reason.c_str());
+    print_vla_line(r);
+  }
+  if (r.ok()) std::printf("trajectory (x m, y m, heading rad) at 0.5 s steps:\n");
   for (size_t p = 0; p < r.trajectory.size(); ++p)
     std::printf("  t=%.1f  %8.3f %8.3f %8.4f\n", 0.5 * static_cast<double>(p + 1), r.trajectory[p][0],
                 r.trajectory[p][1], r.trajectory[p][2]);
+  if (r.candidates > 0) {
+    std::printf("filter    %d kept, %d dropped%s; %d of %d candidates valid, %d judged by the filter\n",
+                r.kept, r.dropped, r.all_dropped ? " (every candidate would be dropped: none was)" : "",
+                r.valid, r.candidates, r.informative);
+  }
   if (!r.topk.empty()) {
-    std::printf("filter    %d kept, %d dropped%s\n", r.kept, r.dropped,
-                r.all_dropped ? " (every candidate would be dropped: none was)" : "");
     std::printf("\ntop %zu E2E candidates\n  %6s %9s", r.topk.size(), "index", "score");
     for (const std::string& met : r.metrics) std::printf(" %7s", met.c_str());
     std::printf("  kept\n");
@@ -376,11 +343,13 @@ int run_scene(const Args& a, SessionOptions so, int repeat) {
     write_text(a.get("json"), planning_result_json(s, r, stages, median));
     std::printf("wrote %s\n", a.get("json").c_str());
   }
-  if (a.has("viz")) {
+  if (a.has("viz") && r.ok()) {
     write_visualization(a.get("viz"), s, scene, r);
     std::printf("wrote %s\n", a.get("viz").c_str());
+  } else if (a.has("viz")) {
+    std::printf("%s not written: the cycle has no plan to show\n", a.get("viz").c_str());
   }
-  return 0;
+  return r.ok() ? 0 : kFailedCycleExitCode;
 }
 
 // Synthetic graphs (diffvla gen configs): seeded inputs, output digests and per-node timings.
@@ -436,17 +405,26 @@ int run_synthetic(const Args& a, SessionOptions so, int repeat) {
   return 0;
 }
 
+// Output files are checked before any work, so a bad path does not cost a whole run.
+void check_output_path(const std::string& option, const std::string& path) {
+  struct stat st{};
+  if (stat(path.c_str(), &st) == 0 && S_ISDIR(st.st_mode))
+    throw Error("--" + option + " " + path + ": is a directory");
+  const size_t slash = path.rfind('/');
+  const std::string dir = slash == std::string::npos ? "." : (slash == 0 ? "/" : path.substr(0, slash));
+  if (stat(dir.c_str(), &st) != 0 || !S_ISDIR(st.st_mode))
+    throw Error("--" + option + " " + path + ": the folder " + dir + " does not exist");
+  if (access(dir.c_str(), W_OK) != 0)
+    throw Error("--" + option + " " + path + ": the folder " + dir + " is not writable");
+}
+
 int cmd_run(const std::vector<std::string>& argv) {
-  std::set<std::string> options = kPlanOptions;
-  options.insert({"model", "repeat", "json", "scene", "viz", "vla", "vla-every", "vla-threads", "staleness", "cycle-ms"});
-  std::set<std::string> flags = kPlanFlags;
-  flags.erase("json");  // run --json takes a file
-  flags.insert("scene-mask");
-  Args a(argv, flags, options);
-  if (!a.has("model")) throw UsageError{"run needs --model FILE"};
+  const Args a = parse_command("run", argv);
   const int repeat = a.get_int("repeat", 5);
-  if (repeat < 1) throw UsageError{"--repeat must be at least 1"};
   const SessionOptions so = session_options(a);
+  for (const char* out : {"json", "viz"})
+    if (a.has(out)) check_output_path(out, a.get(out));
+  warn_oversubscription(so);
   // Peek at the graph kind without verifying checksums twice: the session load verifies.
   OpenOptions peek;
   peek.verify_checksums = false;
@@ -477,9 +455,20 @@ int main(int argc, char** argv) {
     std::fputs(kUsage, argc < 2 ? stderr : stdout);
     return argc < 2 ? 2 : 0;
   }
+  if (std::string(argv[1]) == "--version") {
+    std::printf("diffvla %s\n", DVR_VERSION);
+    return 0;
+  }
   const std::string cmd = argv[1];
   const std::vector<std::string> rest(argv + 2, argv + argc);
+  for (const std::string& arg : rest) {
+    if (arg == "--help" || arg == "-h") {
+      std::fputs(kUsage, stdout);
+      return 0;
+    }
+  }
   try {
+    check_command_line(std::vector<std::string>(argv + 1, argv + argc));
     if (cmd == "inspect") return cmd_inspect(rest);
     if (cmd == "plan") return cmd_plan(rest);
     if (cmd == "gen") return cmd_gen(rest);
