@@ -6,6 +6,7 @@ any work.
 Usage: test_cli_fail_closed.py DIFFVLA MODEL SCENE_DIR WORK_DIR   (MODEL: both branches, tiny)
 """
 import json
+import math
 import os
 import shutil
 import subprocess
@@ -29,9 +30,9 @@ def check(cond, what):
 
 def diffvla(*args, expect):
     p = subprocess.run([DIFFVLA, *args], capture_output=True, text=True, timeout=600)
-    if p.returncode != expect:
+    if expect is not None and p.returncode != expect:
         print(" ".join(args), "\n", p.stdout, p.stderr)
-    check(p.returncode == expect, f"{' '.join(args)}: exit {p.returncode}, expected {expect}")
+        check(False, f"{' '.join(args)}: exit {p.returncode}, expected {expect}")
     return p
 
 
@@ -115,6 +116,44 @@ p, doc = run_json("inf_weights", bad, SCENE, "--no-verify", expect=3)
 expect_failed_cycle("inf weights, --no-verify", p, doc, "no_valid_candidate")
 p, doc = run_json("inf_weights_off", bad, SCENE, "--no-verify", "--vla", "off", expect=3)
 expect_failed_cycle("inf weights, --no-verify, E2E alone", p, doc, "no_valid_candidate")
+
+# A small mutation campaign: seeded non-finite or huge values in random f32 weight tensors (read
+# unverified, so the plan computes with them). Every run either returns a plan whose trajectory,
+# score and top-k are all finite, or fails the cycle with no plan; never anything else.
+rng = np.random.default_rng(7)
+src = ModelFile(MODEL)
+f32 = [t.name for t in src.tensors if t.dtype == 0 and t.nbytes >= 4]
+e2e_f32 = [n for n in f32 if n.startswith("e2e.")]
+outcomes = {}
+for trial in range(16):
+    pool = e2e_f32 if trial % 2 == 0 else f32
+    name = pool[int(rng.integers(len(pool)))]
+    value = [np.inf, -np.inf, np.nan, 3e38][trial % 4]
+    count = int(rng.integers(1, 4))
+
+    def poison(a, value=value, count=count):
+        a[rng.integers(0, a.size, size=count)] = value
+        return a
+
+    mutated = os.path.join(WORK, "mutated.dvr")
+    copy_model(MODEL, mutated, name, poison)
+    p, doc = run_json("mutated", mutated, SCENE, "--no-verify", expect=None)
+    outcomes[p.returncode] = outcomes.get(p.returncode, 0) + 1
+    what = f"mutation {trial} ({count} x {value} in {name})"
+    check(p.returncode in (0, 3), f"{what}: exit {p.returncode}: {p.stderr.strip()[:200]}")
+    if p.returncode == 0:
+        chosen = doc.get("chosen") or {}
+        vals = [v for q in chosen.get("trajectory", []) for v in q] + [chosen.get("score")]
+        for c in doc.get("topk", []):
+            vals += [c.get("rank_score")] + list(c.get("sub_scores", {}).values())
+            vals += [v for q in c.get("trajectory", []) for v in q]
+        # The writer prints a non-finite value as null; 1.0 reads back as the int 1.
+        check(len(chosen.get("trajectory", [])) == 8 and
+              all(isinstance(v, (int, float)) and math.isfinite(v) for v in vals),
+              f"{what}: a plan with a non-finite value")
+    else:
+        expect_failed_cycle(what, p, doc, doc.get("status", {}).get("code", "?"))
+print("mutation outcomes (exit code: runs):", outcomes)
 
 # Hyper-parameters that are not finite as f32 or implausible, in a file whose checksums are right.
 k = "diffvla_pp.e2e."
