@@ -16,7 +16,8 @@ namespace dvr::gguf {
 constexpr uint32_t kMagic = 0x46554747;  // "GGUF" read as a little-endian uint32
 constexpr uint32_t kVersion = 3;
 constexpr uint32_t kAlignment = 64;
-constexpr uint32_t kFormatVersion = 1;
+// 2: the metadata checksum (dvr.metadata.crc32). Version 1 files had none and are refused.
+constexpr uint32_t kFormatVersion = 2;
 constexpr const char* kArchitecture = "diffvla_pp";
 
 constexpr uint32_t kMaxGgufDims = 4;        // GGML_MAX_DIMS
@@ -44,6 +45,8 @@ constexpr const char* kKeyTensorLayout = "dvr.tensor.layout";
 constexpr const char* kKeyTensorRank = "dvr.tensor.rank";
 constexpr const char* kKeyTensorShape = "dvr.tensor.shape";
 constexpr const char* kKeyTensorCrc32 = "dvr.tensor.crc32";
+// The last metadata entry: CRC-32 of the header bytes outside this entry (FORMAT.md).
+constexpr const char* kKeyMetadataCrc32 = "dvr.metadata.crc32";
 constexpr const char* kRowMajor = "row_major";
 
 inline uint64_t align_up(uint64_t x, uint64_t a) { return (x + a - 1) / a * a; }

@@ -11,6 +11,7 @@
 #include <algorithm>
 #include <cerrno>
 #include <cinttypes>
+#include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <new>
@@ -159,11 +160,25 @@ class Cursor {
 
   [[noreturn]] void fail(const std::string& msg) const { throw Error(path_ + ": " + msg); }
 
+  std::string field_desc(const char* field) const {
+    return std::string(field) + (what_.empty() ? "" : " of " + what_);
+  }
+
+  // A fixed-size field the file ends inside: the file was cut.
   void need(uint64_t n, const char* field) const {
     if (n > remaining()) {
-      fail("truncated: " + std::string(field) + (what_.empty() ? "" : " of " + what_) + " needs " +
-           std::to_string(n) + " bytes at offset " + std::to_string(pos_) + ", the file has " +
-           std::to_string(size_) + " bytes");
+      fail("truncated: " + field_desc(field) + " needs " + std::to_string(n) + " bytes at offset " +
+           std::to_string(pos_) + ", the file has " + std::to_string(size_) + " bytes");
+    }
+  }
+
+  // Bytes a length field (at `field_at`) declares. More than remain means either a corrupt length
+  // or a cut file, which cannot be told apart here.
+  void need_declared(uint64_t n, const char* field, uint64_t field_at) const {
+    if (n > remaining()) {
+      fail("corrupt or truncated: " + field_desc(field) + " declares " + std::to_string(n) +
+           " bytes (length at offset " + std::to_string(field_at) + "), more than the " +
+           std::to_string(remaining()) + " bytes left of the file's " + std::to_string(size_));
     }
   }
 
@@ -177,8 +192,9 @@ class Cursor {
   }
 
   std::string read_string(const char* field) {
+    const uint64_t at = pos_;
     const uint64_t len = read<uint64_t>(field);
-    need(len, field);
+    need_declared(len, field, at);
     std::string s(reinterpret_cast<const char*>(base_ + pos_), static_cast<size_t>(len));
     pos_ += len;
     return s;
@@ -272,6 +288,7 @@ MetaValue read_value(Cursor& c, uint32_t type, const std::string& key) {
              "'");
     }
     v.elem = static_cast<Kind>(elem);
+    const uint64_t count_at = c.pos();
     const uint64_t count = c.read<uint64_t>("array length");
     // Every element takes at least this many bytes (a string at least its 8-byte length), so a
     // count the remaining bytes cannot hold is rejected before anything is allocated.
@@ -282,8 +299,11 @@ MetaValue read_value(Cursor& c, uint32_t type, const std::string& key) {
              std::to_string(gguf::kMaxArrayElements) + ")");
     }
     if (count > c.remaining() / min_elem) {
-      c.fail("truncated: metadata key '" + key + "' declares " + std::to_string(count) +
-             " array elements but only " + std::to_string(c.remaining()) + " bytes remain");
+      c.fail("corrupt or truncated: metadata key '" + key + "' declares " + std::to_string(count) +
+             " array elements (count at offset " + std::to_string(count_at) + ", at least " +
+             std::to_string(min_elem) + " bytes each), more than the " +
+             std::to_string(c.remaining()) + " bytes left of the file's " +
+             std::to_string(c.pos() + c.remaining()));
     }
     if (v.elem == Kind::string) {
       v.strings.reserve(count);
@@ -313,6 +333,75 @@ struct RawTensor {
 
 [[noreturn]] void fail_file(const std::string& path, const std::string& msg) {
   throw Error(path + ": " + msg);
+}
+
+// The finiteness scan works in blocks of a fixed element count, which the compiler vectorises;
+// only a block with a hit is searched element by element.
+constexpr uint64_t kScanBlock = 64;
+
+// Index of the first element whose exponent bits (`exp_mask`) are all ones, i.e. an infinity or
+// a NaN, among the `n` elements of type Bits at `p`; -1 if there is none.
+template <class Bits>
+int64_t first_non_finite(const unsigned char* p, uint64_t n, Bits exp_mask) {
+  uint64_t i = 0;
+  for (; i + kScanBlock <= n; i += kScanBlock) {
+    Bits hits = 0;
+    for (uint64_t k = 0; k < kScanBlock; ++k) {
+      Bits x;
+      std::memcpy(&x, p + (i + k) * sizeof(Bits), sizeof(Bits));
+      hits |= static_cast<Bits>((x & exp_mask) == exp_mask);
+    }
+    if (hits != 0) break;
+  }
+  for (; i < n; ++i) {
+    Bits x;
+    std::memcpy(&x, p + i * sizeof(Bits), sizeof(Bits));
+    if ((x & exp_mask) == exp_mask) return static_cast<int64_t>(i);
+  }
+  return -1;
+}
+
+struct TensorCheck {
+  uint32_t crc = 0;
+  int64_t non_finite = -1;  // flat index of the first inf or NaN of an f32 / f16 tensor
+};
+
+// Bytes per step of the verification pass: the finiteness scan reads what the CRC just brought
+// into cache.
+constexpr uint64_t kVerifyChunk = uint64_t{256} << 10;
+
+TensorCheck verify_tensor(const TensorInfo& ti) {
+  TensorCheck r;
+  const unsigned char* p = static_cast<const unsigned char*>(ti.data);
+  const uint64_t esize =
+      ti.dtype == DType::f32 ? 4 : ti.dtype == DType::f16 ? 2 : 0;  // only floats are scanned
+  for (uint64_t off = 0; off < ti.nbytes; off += kVerifyChunk) {
+    const uint64_t len = std::min(kVerifyChunk, ti.nbytes - off);
+    r.crc = crc32(p + off, static_cast<size_t>(len), r.crc);
+    if (esize == 0 || r.non_finite >= 0) continue;
+    const int64_t bad = esize == 4 ? first_non_finite<uint32_t>(p + off, len / 4, 0x7f800000u)
+                                   : first_non_finite<uint16_t>(p + off, len / 2, 0x7c00u);
+    if (bad >= 0) r.non_finite = static_cast<int64_t>(off / esize) + bad;
+  }
+  return r;
+}
+
+// "inf", "-inf" or "nan" for the element of an f32 / f16 tensor the scan found.
+std::string non_finite_element(const TensorInfo& ti, int64_t index) {
+  const unsigned char* p = static_cast<const unsigned char*>(ti.data);
+  bool nan = false, negative = false;
+  if (ti.dtype == DType::f32) {
+    uint32_t x;
+    std::memcpy(&x, p + static_cast<uint64_t>(index) * 4, 4);
+    nan = (x & 0x007fffffu) != 0;
+    negative = (x >> 31) != 0;
+  } else {
+    uint16_t x;
+    std::memcpy(&x, p + static_cast<uint64_t>(index) * 2, 2);
+    nan = (x & 0x03ffu) != 0;
+    negative = (x >> 15) != 0;
+  }
+  return nan ? "nan" : negative ? "-inf" : "inf";
 }
 
 class Mapping {
@@ -395,24 +484,31 @@ std::unique_ptr<ModelFile> ModelFile::open_checked(const std::string& path,
                         std::to_string(gguf::kMaxTensors) + ")");
   }
   if (n_kv > c.remaining() / kMinKvBytes) {
-    fail_file(path, "truncated: the header declares " + std::to_string(n_kv) +
-                        " metadata entries, more than the file's " + std::to_string(m.size_) +
-                        " bytes can hold");
+    fail_file(path, "corrupt or truncated: the header declares " + std::to_string(n_kv) +
+                        " metadata entries (count at offset 16), more than the file's " +
+                        std::to_string(m.size_) + " bytes can hold");
   }
   if (n_tensors > c.remaining() / kMinTensorInfoBytes) {
-    fail_file(path, "truncated: the header declares " + std::to_string(n_tensors) +
-                        " tensors, more than the file's " + std::to_string(m.size_) +
-                        " bytes can hold");
+    fail_file(path, "corrupt or truncated: the header declares " + std::to_string(n_tensors) +
+                        " tensors (count at offset 8), more than the file's " +
+                        std::to_string(m.size_) + " bytes can hold");
   }
 
-  // Metadata.
+  // Metadata. The checksum entry's place is kept: its bytes are the ones its CRC leaves out.
+  uint64_t crc_entry = n_kv, crc_entry_begin = 0, crc_entry_end = 0;
   for (uint64_t k = 0; k < n_kv; ++k) {
+    const uint64_t entry_begin = c.pos();
     c.set_context("metadata entry #" + std::to_string(k));
     std::string key = c.read_string("key");
     if (key.empty()) fail_file(path, "metadata entry #" + std::to_string(k) + " has an empty key");
     c.set_context("metadata key '" + key + "'");
     const uint32_t type = c.read<uint32_t>("value type");
     MetaValue v = read_value(c, type, key);
+    if (key == gguf::kKeyMetadataCrc32) {
+      crc_entry = k;
+      crc_entry_begin = entry_begin;
+      crc_entry_end = c.pos();
+    }
     if (!mf->meta_.emplace(key, std::move(v)).second)
       fail_file(path, "duplicate metadata key '" + key + "'");
   }
@@ -463,6 +559,59 @@ std::unique_ptr<ModelFile> ModelFile::open_checked(const std::string& path,
     raw.push_back(std::move(r));
   }
   const uint64_t header_end = c.pos();
+  const uint64_t data_start = gguf::align_up(header_end, gguf::kAlignment);
+
+  // The format version before the metadata checksum: a version-1 file has no checksum, and what
+  // its owner needs to hear is that it must be re-exported.
+  const MetaValue* fv = mf->find_meta(gguf::kKeyFormatVersion);
+  if (fv == nullptr || fv->kind != Kind::u32) {
+    fail_file(path, std::string("metadata key '") + gguf::kKeyFormatVersion + "' is " +
+                        (fv ? "not a u32" : "missing"));
+  }
+  if (fv->u == 1) {
+    fail_file(path,
+              "format version 1 predates the metadata checksum (format version 2): re-export it "
+              "with this release's dvr_model tools");
+  }
+  if (fv->u != gguf::kFormatVersion) {
+    fail_file(path, "format version " + std::to_string(fv->u) +
+                        " is not supported (this build reads " +
+                        std::to_string(gguf::kFormatVersion) + ")");
+  }
+
+  // Metadata checksum: every header byte up to the data section except the checksum entry, so
+  // no hyper-parameter, tensor-directory field or tensor CRC can change unnoticed. Checked before
+  // anything below reads those fields, so an edit is reported as what it is.
+  const std::string crc_key = std::string("metadata key '") + gguf::kKeyMetadataCrc32 + "'";
+  if (crc_entry == n_kv) {
+    fail_file(path, crc_key + " is missing (format version " +
+                        std::to_string(gguf::kFormatVersion) + " ends the metadata with it)");
+  }
+  if (crc_entry != n_kv - 1) {
+    fail_file(path, crc_key + " is entry #" + std::to_string(crc_entry) + " of " +
+                        std::to_string(n_kv) + "; the format requires it to be the last");
+  }
+  const MetaValue& crc_value = *mf->find_meta(gguf::kKeyMetadataCrc32);
+  if (crc_value.kind != Kind::u32) {
+    fail_file(path, crc_key + " has kind " + kind_desc(crc_value) + ", expected u32");
+  }
+  if (data_start > m.size_) {
+    fail_file(path, "truncated: the padding after the tensor infos needs " +
+                        std::to_string(data_start - header_end) + " bytes at offset " +
+                        std::to_string(header_end) + ", the file has " + std::to_string(m.size_) +
+                        " bytes");
+  }
+  const uint32_t stored_meta_crc = static_cast<uint32_t>(crc_value.u);
+  const uint32_t computed_meta_crc =
+      crc32(base + crc_entry_end, static_cast<size_t>(data_start - crc_entry_end),
+            crc32(base, static_cast<size_t>(crc_entry_begin)));
+  if (computed_meta_crc != stored_meta_crc) {
+    fail_file(path, "metadata checksum mismatch (stored " + hex32(stored_meta_crc) +
+                        ", computed " + hex32(computed_meta_crc) +
+                        "): the hyper-parameters or the tensor directory were changed after the "
+                        "file was written");
+  }
+  mf->metadata_crc32_ = stored_meta_crc;
 
   // Alignment. GGUF's default without the key is 32, so a file relying on the default would be
   // laid out differently by GGUF tools: the key is required.
@@ -483,7 +632,7 @@ std::unique_ptr<ModelFile> ModelFile::open_checked(const std::string& path,
   }
 
   // Data section: tensors packed in directory order, each padded to 64 bytes, as ggml requires.
-  const uint64_t data_start = gguf::align_up(header_end, gguf::kAlignment);
+  // The directory passed its checksum, so a file shorter than it says was cut.
   uint64_t expected_offset = 0;
   for (size_t t = 0; t < raw.size(); ++t) {
     const RawTensor& r = raw[t];
@@ -530,16 +679,6 @@ std::unique_ptr<ModelFile> ModelFile::open_checked(const std::string& path,
   }
   if (arch->s != gguf::kArchitecture) {
     fail_file(path, "architecture is '" + arch->s + "', expected '" + gguf::kArchitecture + "'");
-  }
-  const MetaValue* fv = mf->find_meta(gguf::kKeyFormatVersion);
-  if (fv == nullptr || fv->kind != Kind::u32) {
-    fail_file(path, std::string("metadata key '") + gguf::kKeyFormatVersion + "' is " +
-                        (fv ? "not a u32" : "missing"));
-  }
-  if (fv->u != gguf::kFormatVersion) {
-    fail_file(path, "format version " + std::to_string(fv->u) +
-                        " is not supported (this build reads " +
-                        std::to_string(gguf::kFormatVersion) + ")");
   }
   auto tensor_array = [&](const char* key, Kind elem) -> const MetaValue& {
     const MetaValue* v = mf->find_meta(key);
@@ -645,21 +784,28 @@ std::unique_ptr<ModelFile> ModelFile::open_checked(const std::string& path,
       return mf->tensors_[static_cast<size_t>(a)].nbytes >
              mf->tensors_[static_cast<size_t>(b)].nbytes;
     });
-    std::vector<uint32_t> computed(static_cast<size_t>(n));
+    std::vector<TensorCheck> computed(static_cast<size_t>(n));
 #if defined(_OPENMP)
     const int threads = opt.threads > 0 ? opt.threads : omp_get_max_threads();
 #pragma omp parallel for schedule(dynamic, 1) num_threads(threads)
 #endif
     for (int64_t k = 0; k < n; ++k) {
-      const TensorInfo& ti = mf->tensors_[static_cast<size_t>(order[static_cast<size_t>(k)])];
-      computed[static_cast<size_t>(order[static_cast<size_t>(k)])] =
-          crc32(ti.data, static_cast<size_t>(ti.nbytes));
+      const size_t t = static_cast<size_t>(order[static_cast<size_t>(k)]);
+      computed[t] = verify_tensor(mf->tensors_[t]);
     }
+    // A changed byte is reported as a checksum mismatch; a matching checksum over non-finite
+    // values means the weights were written that way.
     for (size_t t = 0; t < mf->tensors_.size(); ++t) {
       const TensorInfo& ti = mf->tensors_[t];
-      if (computed[t] != ti.crc32) {
+      if (computed[t].crc != ti.crc32) {
         fail_file(path, "tensor '" + ti.name + "' checksum mismatch (stored " + hex32(ti.crc32) +
-                            ", computed " + hex32(computed[t]) + ")");
+                            ", computed " + hex32(computed[t].crc) + ")");
+      }
+      if (computed[t].non_finite >= 0) {
+        fail_file(path, "tensor '" + ti.name + "' element " +
+                            std::to_string(computed[t].non_finite) + " is " +
+                            non_finite_element(ti, computed[t].non_finite) +
+                            ": the weights are not finite");
       }
     }
   }
@@ -684,6 +830,17 @@ namespace {
 [[noreturn]] void meta_fail(const std::string& path, const std::string& key,
                             const std::string& problem) {
   throw Error(path + ": metadata key '" + key + "' " + problem);
+}
+
+// An f32 value was widened to double exactly, so it is finite exactly when the stored f32 is;
+// f64 values are checked as f64 (the callers check their own ranges). `index` < 0: a scalar.
+void check_finite(const std::string& path, const std::string& key, Kind kind, double x,
+                  int64_t index) {
+  if (std::isfinite(x)) return;
+  const std::string what = std::isnan(x) ? "nan" : x > 0 ? "inf" : "-inf";
+  meta_fail(path, key,
+            (index < 0 ? std::string() : "element " + std::to_string(index) + " ") + "is " + what +
+                ", not a finite " + meta_kind_name(kind) + " value");
 }
 
 int64_t checked_int(const std::string& path, const std::string& key, const MetaValue& v) {
@@ -720,6 +877,7 @@ double ModelFile::get_float(const std::string& key) const {
   if (v == nullptr) meta_fail(path_, key, "is missing");
   if (!is_float_kind(v->kind))
     meta_fail(path_, key, "has kind " + kind_desc(*v) + ", expected f32 or f64");
+  check_finite(path_, key, v->kind, v->f, -1);
   return v->f;
 }
 
@@ -758,6 +916,9 @@ std::vector<double> ModelFile::get_float_array(const std::string& key) const {
   if (v == nullptr) meta_fail(path_, key, "is missing");
   if (v->kind != Kind::array || !is_float_kind(v->elem)) {
     meta_fail(path_, key, "has kind " + kind_desc(*v) + ", expected an f32 or f64 array");
+  }
+  for (size_t k = 0; k < v->floats.size(); ++k) {
+    check_finite(path_, key, v->elem, v->floats[k], static_cast<int64_t>(k));
   }
   return v->floats;
 }

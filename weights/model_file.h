@@ -69,14 +69,17 @@ struct TensorInfo {
 };
 
 struct OpenOptions {
-  bool verify_checksums = true;  // check every tensor's CRC-32 at open
-  int threads = 0;               // threads verifying checksums; 0: the OpenMP default
+  // Check every tensor's CRC-32 at open, and that every f32 and f16 tensor holds only finite
+  // values. The metadata checksum is checked either way: it is cheap.
+  bool verify_checksums = true;
+  int threads = 0;  // threads verifying checksums; 0: the OpenMP default
 };
 
 class ModelFile {
  public:
   // Maps and validates `path`. Throws dvr::Error naming the problem (truncation, bad magic,
-  // unknown version, misaligned or overlapping tensors, checksum mismatch, ...).
+  // unknown version, metadata checksum mismatch, misaligned or overlapping tensors, tensor
+  // checksum mismatch, non-finite weights, ...).
   static std::unique_ptr<ModelFile> open(const std::string& path, const OpenOptions& opt = {});
   ~ModelFile();
   ModelFile(const ModelFile&) = delete;
@@ -85,11 +88,15 @@ class ModelFile {
   const std::string& path() const { return path_; }
   uint64_t file_size() const { return size_; }
   uint32_t gguf_version() const { return version_; }
+  // The verified CRC-32 of the metadata block (the value of dvr.metadata.crc32): identifies the
+  // hyper-parameters and the tensor directory, tensor CRCs included.
+  uint32_t metadata_crc32() const { return metadata_crc32_; }
 
   const std::map<std::string, MetaValue>& metadata() const { return meta_; }
   const MetaValue* find_meta(const std::string& key) const;
   // Typed getters: throw dvr::Error "metadata key 'k' is missing" / "... has kind X, expected Y".
-  // get_int accepts every integer kind and bool; get_float f32 and f64.
+  // get_int accepts every integer kind and bool; get_float f32 and f64. The float getters also
+  // refuse NaN and infinities (checked in the stored precision), naming the key and the element.
   int64_t get_int(const std::string& key) const;
   bool get_bool(const std::string& key) const;
   double get_float(const std::string& key) const;
@@ -119,6 +126,7 @@ class ModelFile {
   void* map_ = nullptr;
   uint64_t size_ = 0;
   uint32_t version_ = 0;
+  uint32_t metadata_crc32_ = 0;
   std::map<std::string, MetaValue> meta_;
   std::vector<TensorInfo> tensors_;
   std::map<std::string, size_t> index_;

@@ -1,6 +1,6 @@
-// Writer of the model file (weights/FORMAT.md). The header is built in memory (it is small), then
-// the header and every tensor's bytes are written to a temporary file in the destination's
-// directory, which is synced and renamed over the destination.
+// Writer of the model file (weights/FORMAT.md). The header is built in memory (it is small) and
+// sealed with its metadata checksum, then the header and every tensor's bytes are written to a
+// temporary file in the destination's directory, which is synced and renamed over the destination.
 #include <fcntl.h>
 #include <sys/stat.h>
 #include <unistd.h>
@@ -98,7 +98,12 @@ class Buffer {
   void pad_to(uint64_t alignment) {
     bytes_.resize(static_cast<size_t>(gguf::align_up(bytes_.size(), alignment)), 0);
   }
+  size_t size() const { return bytes_.size(); }
   const std::vector<unsigned char>& bytes() const { return bytes_; }
+  template <class T>
+  void patch(size_t at, T v) {
+    std::memcpy(bytes_.data() + at, &v, sizeof(T));
+  }
 
  private:
   std::vector<unsigned char> bytes_;
@@ -321,16 +326,21 @@ void ModelWriter::write(const std::string& path) const {
   kvs.emplace_back(gguf::kKeyTensorRank, int_array(Kind::u32, std::move(ranks)));
   kvs.emplace_back(gguf::kKeyTensorShape, int_array(Kind::i64, std::move(shapes)));
   kvs.emplace_back(gguf::kKeyTensorCrc32, int_array(Kind::u32, std::move(crcs)));
+  kvs.emplace_back(gguf::kKeyMetadataCrc32, scalar(Kind::u32));  // sealed below
 
   Buffer h;
   h.put<uint32_t>(gguf::kMagic);
   h.put<uint32_t>(gguf::kVersion);
   h.put<uint64_t>(tensors_.size());
   h.put<uint64_t>(kvs.size());
+  size_t seal_begin = 0, seal_value = 0;
   for (const auto& [key, value] : kvs) {
+    seal_begin = h.size();
     h.put_key(key, value.kind);
+    seal_value = h.size();
     h.put_value(value);
   }
+  const size_t seal_end = h.size();  // the checksum entry is the last one
   uint64_t offset = 0;
   for (const PendingTensor& t : tensors_) {
     const gguf::GgufDecl decl = gguf::gguf_decl(t.dtype, t.layout, t.shape, t.bytes.size());
@@ -342,6 +352,8 @@ void ModelWriter::write(const std::string& path) const {
     offset = gguf::align_up(offset + t.bytes.size(), gguf::kAlignment);
   }
   h.pad_to(gguf::kAlignment);
+  const unsigned char* hb = h.bytes().data();
+  h.patch<uint32_t>(seal_value, crc32(hb + seal_end, h.size() - seal_end, crc32(hb, seal_begin)));
 
   TempFile tmp(path);
   write_all(tmp.fd(), h.bytes().data(), h.bytes().size(), path);

@@ -64,7 +64,7 @@ def check_reference(path):
         m = mf.metadata
         expect = {
             "general.architecture": "diffvla_pp", "general.alignment": 64,
-            "dvr.format_version": 1, "general.name": "cross-test model",
+            "dvr.format_version": 2, "general.name": "cross-test model",
             "diffvla_pp.test.u32": 7, "diffvla_pp.test.i64": -1234567890123,
             "diffvla_pp.test.f32": 0.15625, "diffvla_pp.test.f64": 1e-5,
             "diffvla_pp.test.flag": True, "diffvla_pp.test.i64s": [-1, 0, 1, 1 << 40],
@@ -73,6 +73,8 @@ def check_reference(path):
         }
         for key, value in expect.items():
             assert m[key] == value, f"{path}: {key} = {m[key]!r}, expected {value!r}"
+        assert list(m)[-1] == "dvr.metadata.crc32", "the metadata checksum is not the last entry"
+        assert mf.metadata_crc32 == m["dvr.metadata.crc32"]
         ref = reference_tensors()
         assert [t.name for t in mf.tensors] == [r[0] for r in ref]
         for (name, data, kw), t in zip(ref, mf.tensors):

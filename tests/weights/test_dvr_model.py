@@ -72,6 +72,95 @@ class DvrModelTest(unittest.TestCase):
         data[at] ^= 1
         self.assertIn("tensor 'h' checksum mismatch", self.open_bytes(bytes(data)))
 
+    def walk(self):
+        """{key: (start, value offset, end)} of every metadata entry and the end of the tensor
+        infos, found by walking the header as GGUF defines it."""
+        b = self.bytes
+        n_tensors, n_kv = struct.unpack_from("<QQ", b, 8)
+        pos, entries = 24, {}
+        sizes = {4: 4, 5: 4, 6: 4, 7: 1, 10: 8, 11: 8, 12: 8}
+        for _ in range(n_kv):
+            start = pos
+            (n,) = struct.unpack_from("<Q", b, pos)
+            name = b[pos + 8:pos + 8 + n].decode()
+            pos += 8 + n
+            (kind,) = struct.unpack_from("<I", b, pos)
+            pos += 4
+            value_at = pos
+            if kind == 8:
+                pos += 8 + struct.unpack_from("<Q", b, pos)[0]
+            elif kind == 9:
+                elem, count = struct.unpack_from("<IQ", b, pos)
+                pos += 12
+                for _ in range(count):
+                    pos += 8 + struct.unpack_from("<Q", b, pos)[0] if elem == 8 else sizes[elem]
+            else:
+                pos += sizes[kind]
+            entries[name] = (start, value_at, pos)
+        for _ in range(n_tensors):
+            pos += 8 + struct.unpack_from("<Q", b, pos)[0]
+            pos += 4 + 8 * struct.unpack_from("<I", b, pos)[0] + 12
+        return entries, pos
+
+    def entry(self, key):
+        return self.walk()[0][key]
+
+    def test_metadata_checksum_is_last_and_covers_the_header(self):
+        start, value_at, end = self.entry("dvr.metadata.crc32")
+        with ModelFile(self.path) as mf:
+            data_start = mf.data_start
+            self.assertEqual(list(mf.metadata)[-1], "dvr.metadata.crc32")
+            stored = mf.metadata_crc32
+        self.assertEqual(stored, struct.unpack_from("<I", self.bytes, value_at)[0])
+        self.assertEqual(stored, zlib.crc32(self.bytes[end:data_start],
+                                            zlib.crc32(self.bytes[:start])))
+
+    def test_one_byte_edit_of_a_hyper_parameter_is_refused_by_the_metadata_checksum(self):
+        _, value_at, _ = self.entry("diffvla_pp.llm.n_layers")
+        data = bytearray(self.bytes)
+        data[value_at] ^= 1  # 2 layers become 3
+        path = os.path.join(self.dir, "edited.dvr")
+        with open(path, "wb") as f:
+            f.write(data)
+        for verify in (True, False):  # checked either way
+            with self.assertRaisesRegex(ModelFileError, r"metadata checksum mismatch \(stored "
+                                        r"0x[0-9a-f]{8}, computed 0x[0-9a-f]{8}\): the "
+                                        "hyper-parameters or the tensor directory were changed"):
+                ModelFile(path, verify_checksums=verify).close()
+
+    def test_format_version_1_is_told_to_re_export(self):
+        _, value_at, _ = self.entry("dvr.format_version")
+        data = bytearray(self.bytes)
+        data[value_at:value_at + 4] = struct.pack("<I", 1)
+        self.assertIn("format version 1 predates the metadata checksum (format version 2): "
+                      "re-export it with this release's dvr_model tools",
+                      self.open_bytes(bytes(data)))
+        path = os.path.join(self.dir, "v1.dvr")
+        with open(path, "wb") as f:
+            f.write(data)
+        with ModelFile(path, accept_format_1=True) as mf:  # for rewriting it
+            self.assertEqual(mf.metadata["diffvla_pp.llm.n_layers"], 2)
+
+    def test_checksum_entry_missing_or_of_the_wrong_kind_is_refused(self):
+        entries, header_end = self.walk()
+        start, _, end = entries["dvr.metadata.crc32"]
+        with ModelFile(self.path) as mf:
+            data_start = mf.data_start
+        (n_kv,) = struct.unpack_from("<Q", self.bytes, 16)
+        header = bytearray(self.bytes[:start] + self.bytes[end:header_end])
+        header[16:24] = struct.pack("<Q", n_kv - 1)
+        header += b"\0" * (-len(header) % 64)
+        self.assertIn("metadata key 'dvr.metadata.crc32' is missing",
+                      self.open_bytes(bytes(header) + self.bytes[data_start:]))
+        data = bytearray(self.bytes)
+        data[end - 8:end - 4] = struct.pack("<I", 5)  # i32
+        self.assertIn("'dvr.metadata.crc32' has kind i32, expected u32",
+                      self.open_bytes(bytes(data)))
+
+    def test_writer_refuses_the_checksum_key(self):
+        with self.assertRaisesRegex(ModelFileError, "written by the format"):
+            ModelWriter().set_u32("dvr.metadata.crc32", 0)
+
     def test_bad_magic_and_version_are_rejected(self):
         self.assertIn("not a GGUF file", self.open_bytes(b"GGUX" + self.bytes[4:]))
         self.assertIn("unsupported GGUF version 2",

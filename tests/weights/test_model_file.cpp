@@ -13,6 +13,7 @@
 #include <filesystem>
 #include <fstream>
 #include <functional>
+#include <limits>
 #include <random>
 #include <string>
 #include <vector>
@@ -170,6 +171,23 @@ Bytes splice_header(const Bytes& f, uint64_t at, uint64_t remove, const Bytes& i
   return out;
 }
 
+// The metadata checksum as FORMAT.md defines it, computed here from the walk: the CRC-32 of the
+// bytes before the dvr.metadata.crc32 entry and after it up to the data section.
+uint32_t metadata_crc(const Bytes& f) {
+  const Walk w = walk(f);
+  const KvAt& seal = w.kv("dvr.metadata.crc32");
+  const uint64_t data_start = align64(w.header_end);
+  return bitwise_crc32(f.data() + seal.end, data_start - seal.end,
+                       bitwise_crc32(f.data(), seal.key_at));
+}
+
+// Stores the metadata checksum of an edited header, so that a test of a check behind the checksum
+// reaches that check instead of being stopped by the checksum.
+Bytes resealed(Bytes f) {
+  put<uint32_t>(f, walk(f).kv("dvr.metadata.crc32").value_at, metadata_crc(f));
+  return f;
+}
+
 // ---------------------------------------------------------------------------------------------
 // The reference content. tests/weights/model_file_cross.py builds the same content with the
 // Python writer; keep the two in step.
@@ -262,7 +280,7 @@ void check_reference(const ModelFile& mf) {
   EXPECT_EQ(mf.gguf_version(), 3u);
   EXPECT_EQ(mf.get_string("general.architecture"), "diffvla_pp");
   EXPECT_EQ(mf.get_int("general.alignment"), 64);
-  EXPECT_EQ(mf.get_int("dvr.format_version"), 1);
+  EXPECT_EQ(mf.get_int("dvr.format_version"), 2);
   EXPECT_EQ(mf.get_string("general.name"), "cross-test model");
   EXPECT_EQ(mf.get_int("diffvla_pp.test.u32"), 7);
   EXPECT_EQ(mf.find_meta("diffvla_pp.test.u32")->kind, MetaValue::Kind::u32);
@@ -446,7 +464,7 @@ TEST_F(ModelFileTest, U64AboveInt64RangeIsReportedNotWrapped) {
   const KvAt& kv = walk_.kv("diffvla_pp.test.i64");
   put<uint32_t>(f, kv.type_at, 10);
   put<uint64_t>(f, kv.value_at, (uint64_t{1} << 63) + 5);
-  write_bytes(dir_ + "/u64.dvr", f);
+  write_bytes(dir_ + "/u64.dvr", resealed(f));
   auto mf = ModelFile::open(dir_ + "/u64.dvr");
   EXPECT_EQ(mf->find_meta("diffvla_pp.test.i64")->u, (uint64_t{1} << 63) + 5);
   try {
@@ -569,7 +587,8 @@ TEST(ModelFile, OpenNamesAMissingFile) {
 }
 
 TEST_F(ModelFileTest, RejectsTruncationAtEveryByte) {
-  // Cut the file one byte shorter each time, from size - 1 down to empty.
+  // Cut the file one byte shorter each time, from size - 1 down to empty. A cut inside a string
+  // leaves a length the file cannot hold, which the reader cannot tell from a corrupt length.
   const std::string path = dir_ + "/cut.dvr";
   write_bytes(path, valid_);
   for (size_t n = valid_.size(); n-- > 0;) {
@@ -579,7 +598,9 @@ TEST_F(ModelFileTest, RejectsTruncationAtEveryByte) {
       ADD_FAILURE() << "a file cut to " << n << " of " << valid_.size() << " bytes opened";
     } catch (const Error& e) {
       const std::string m = e.what();
-      ASSERT_NE(m.find(path + ": truncated"), std::string::npos) << "cut at " << n << ": " << m;
+      ASSERT_TRUE(m.rfind(path + ": truncated", 0) == 0 ||
+                  m.rfind(path + ": corrupt or truncated", 0) == 0)
+          << "cut at " << n << ": " << m;
     }
   }
 }
@@ -615,13 +636,24 @@ TEST_F(ModelFileTest, RejectsInvalidBoolean) {
   EXPECT_MSG(open_error(f), "invalid boolean value 2 in metadata key 'diffvla_pp.test.flag'");
 }
 
-TEST_F(ModelFileTest, RejectsStringLengthsPastTheEnd) {
+TEST_F(ModelFileTest, RejectsStringLengthsPastTheEndAsCorruptOrTruncated) {
+  // A length the rest of the file cannot hold: the message gives the field, its value, its
+  // offset and the file's size.
+  const std::string size = std::to_string(valid_.size());
   Bytes f = valid_;
-  put<uint64_t>(f, walk_.kv("general.name").value_at, valid_.size());
-  EXPECT_MSG(open_error(f), "truncated: string value of metadata key 'general.name'");
+  const uint64_t name_at = walk_.kv("general.name").value_at;
+  put<uint64_t>(f, name_at, valid_.size());
+  EXPECT_MSG(open_error(f), "corrupt or truncated: string value of metadata key 'general.name' "
+                            "declares " + size + " bytes (length at offset " +
+                                std::to_string(name_at) + "), more than the " +
+                                std::to_string(valid_.size() - name_at - 8) +
+                                " bytes left of the file's " + size);
   f = valid_;
-  put<uint64_t>(f, walk_.tensor("t.i8").name_at, 1u << 20);
-  EXPECT_MSG(open_error(f), "truncated: name of tensor info #2");
+  const uint64_t t_at = walk_.tensor("t.i8").name_at;
+  put<uint64_t>(f, t_at, 1u << 20);
+  EXPECT_MSG(open_error(f), "corrupt or truncated: name of tensor info #2 declares 1048576 bytes "
+                            "(length at offset " + std::to_string(t_at) + ")");
+  EXPECT_MSG(open_error(f), "of the file's " + size);
 }
 
 TEST_F(ModelFileTest, RejectsHostileCountsWithoutAllocating) {
@@ -641,13 +673,19 @@ TEST_F(ModelFileTest, RejectsHostileCountsWithoutAllocating) {
   // Within the format's limits but more than the file holds.
   f = valid_;
   put<uint64_t>(f, 8, 1000);
-  EXPECT_MSG(open_error(f), "truncated: the header declares 1000 tensors");
+  EXPECT_MSG(open_error(f), "corrupt or truncated: the header declares 1000 tensors (count at "
+                            "offset 8), more than the file's " +
+                                std::to_string(valid_.size()) + " bytes can hold");
   f = valid_;
-  put<uint64_t>(f, walk_.kv("diffvla_pp.test.names").count_at, 1000000);
-  EXPECT_MSG(open_error(f), "truncated: metadata key 'diffvla_pp.test.names' declares 1000000");
+  const uint64_t count_at = walk_.kv("diffvla_pp.test.names").count_at;
+  put<uint64_t>(f, count_at, 1000000);
+  EXPECT_MSG(open_error(f), "corrupt or truncated: metadata key 'diffvla_pp.test.names' declares "
+                            "1000000 array elements (count at offset " +
+                                std::to_string(count_at) + ", at least 8 bytes each)");
   f = valid_;
   put<uint64_t>(f, walk_.kvs[0].key_at, huge);
-  EXPECT_MSG(open_error(f), "truncated: key of metadata entry #0");
+  EXPECT_MSG(open_error(f), "corrupt or truncated: key of metadata entry #0 declares " +
+                                std::to_string(huge) + " bytes (length at offset 24)");
 }
 
 TEST_F(ModelFileTest, RejectsDuplicateKeysAndTensorNames) {
@@ -694,30 +732,31 @@ TEST_F(ModelFileTest, RejectsUnknownGgmlType) {
 TEST_F(ModelFileTest, RequiresAlignment64) {
   Bytes f = valid_;
   put<uint32_t>(f, walk_.kv("general.alignment").value_at, 32);
-  EXPECT_MSG(open_error(f), "metadata key 'general.alignment' is 32 (this format requires 64)");
+  EXPECT_MSG(open_error(resealed(f)),
+             "metadata key 'general.alignment' is 32 (this format requires 64)");
   f = valid_;
   f[walk_.kv("general.alignment").key_at + 8 + 16] = 'X';  // general.alignmenX
-  EXPECT_MSG(open_error(f), "metadata key 'general.alignment' is missing");
+  EXPECT_MSG(open_error(resealed(f)), "metadata key 'general.alignment' is missing");
   f = valid_;
   put<uint32_t>(f, walk_.kv("general.alignment").type_at, 5);  // i32
-  EXPECT_MSG(open_error(f), "'general.alignment' has kind i32, expected u32");
+  EXPECT_MSG(open_error(resealed(f)), "'general.alignment' has kind i32, expected u32");
 }
 
 TEST_F(ModelFileTest, RejectsMisalignedOverlappingAndMisplacedTensors) {
   Bytes f = valid_;
   const TensorAt& t = walk_.tensor("t.i8");
   put<uint64_t>(f, t.offset_at, t.offset + 8);
-  EXPECT_MSG(open_error(f),
+  EXPECT_MSG(open_error(resealed(f)),
              "tensor 't.i8' offset " + std::to_string(t.offset + 8) + " is not a multiple of 64");
   f = valid_;
   put<uint64_t>(f, t.offset_at, walk_.tensor("t.f16").offset);
-  EXPECT_MSG(open_error(f), "tensor 't.i8' at offset " +
-                                std::to_string(walk_.tensor("t.f16").offset) +
-                                " overlaps tensor 't.f16'");
+  EXPECT_MSG(open_error(resealed(f)), "tensor 't.i8' at offset " +
+                                          std::to_string(walk_.tensor("t.f16").offset) +
+                                          " overlaps tensor 't.f16'");
   f = valid_;
   put<uint64_t>(f, t.offset_at, t.offset + 64);
-  EXPECT_MSG(open_error(f), "tensor 't.i8' offset " + std::to_string(t.offset + 64) +
-                                ", expected " + std::to_string(t.offset));
+  EXPECT_MSG(open_error(resealed(f)), "tensor 't.i8' offset " + std::to_string(t.offset + 64) +
+                                          ", expected " + std::to_string(t.offset));
 }
 
 TEST_F(ModelFileTest, RejectsTensorRunningPastTheEnd) {
@@ -725,7 +764,7 @@ TEST_F(ModelFileTest, RejectsTensorRunningPastTheEnd) {
   const TensorAt& last = walk_.tensors.back();
   ASSERT_EQ(last.name, "t.q8");
   put<uint64_t>(f, last.dims_at, last.dims[0] + 4096);
-  EXPECT_MSG(open_error(f), "truncated: tensor 't.q8' (4232 bytes at file offset");
+  EXPECT_MSG(open_error(resealed(f)), "truncated: tensor 't.q8' (4232 bytes at file offset");
 }
 
 TEST_F(ModelFileTest, RejectsTrailingBytes) {
@@ -737,23 +776,23 @@ TEST_F(ModelFileTest, RejectsTrailingBytes) {
 TEST_F(ModelFileTest, RejectsWrongArchitectureAndFormatVersion) {
   Bytes f = valid_;
   f[walk_.kv("general.architecture").value_at + 8] = 'x';
-  EXPECT_MSG(open_error(f), "architecture is 'xiffvla_pp', expected 'diffvla_pp'");
+  EXPECT_MSG(open_error(resealed(f)), "architecture is 'xiffvla_pp', expected 'diffvla_pp'");
   f = valid_;
-  put<uint32_t>(f, walk_.kv("dvr.format_version").value_at, 2);
-  EXPECT_MSG(open_error(f), "format version 2 is not supported (this build reads 1)");
+  put<uint32_t>(f, walk_.kv("dvr.format_version").value_at, 3);
+  EXPECT_MSG(open_error(resealed(f)), "format version 3 is not supported (this build reads 2)");
 }
 
 TEST_F(ModelFileTest, RejectsMissingOrInconsistentProjectArrays) {
   Bytes f = valid_;
   f[walk_.kv("dvr.tensor.rank").key_at + 8 + 14] = 'X';  // dvr.tensor.ranX
-  EXPECT_MSG(open_error(f), "metadata key 'dvr.tensor.rank' is missing");
+  EXPECT_MSG(open_error(resealed(f)), "metadata key 'dvr.tensor.rank' is missing");
 
   // One CRC fewer than there are tensors: drop the array's last element.
   const KvAt& crc = walk_.kv("dvr.tensor.crc32");
   const uint64_t fewer = crc.count - 1;
   f = splice_header(valid_, crc.end - 4, 4, {});
   put<uint64_t>(f, crc.count_at, fewer);
-  EXPECT_MSG(open_error(f),
+  EXPECT_MSG(open_error(resealed(f)),
              "metadata key 'dvr.tensor.crc32' has 9 entries, the file has 10 tensors");
 
   // The layout array replaced by an array of u32 of the right length.
@@ -762,27 +801,29 @@ TEST_F(ModelFileTest, RejectsMissingOrInconsistentProjectArrays) {
   put<uint32_t>(u32_array, 0, 4);
   put<uint64_t>(u32_array, 4, layout.count);
   f = splice_header(valid_, layout.value_at, layout.end - layout.value_at, u32_array);
-  EXPECT_MSG(open_error(f), "'dvr.tensor.layout' has kind array of u32, expected array of string");
+  EXPECT_MSG(open_error(resealed(f)),
+             "'dvr.tensor.layout' has kind array of u32, expected array of string");
 
   f = valid_;
   const KvAt& rank = walk_.kv("dvr.tensor.rank");
   put<uint32_t>(f, rank.elems_at, 3);  // t.f32 claims rank 3: the shape array is one short
-  EXPECT_MSG(open_error(f),
+  EXPECT_MSG(open_error(resealed(f)),
              "'dvr.tensor.shape' has 23 entries, the ranks in 'dvr.tensor.rank' add up to 24");
 
   f = valid_;
   put<uint32_t>(f, walk_.kv("dvr.tensor.dtype").elems_at, 7);
-  EXPECT_MSG(open_error(f), "tensor 't.f32' has unknown dtype 7");
+  EXPECT_MSG(open_error(resealed(f)), "tensor 't.f32' has unknown dtype 7");
 }
 
 TEST_F(ModelFileTest, RejectsLogicalShapeInconsistentWithBytes) {
   Bytes f = valid_;
   put<int64_t>(f, walk_.kv("dvr.tensor.shape").elems_at, 4);  // t.f32 becomes [4, 5]
-  EXPECT_MSG(open_error(f),
+  EXPECT_MSG(open_error(resealed(f)),
              "tensor 't.f32' logical shape [4, 5] of f32 needs 20 x 4 bytes, the tensor has 60");
   f = valid_;
   put<uint32_t>(f, walk_.kv("dvr.tensor.dtype").elems_at, 26);  // same size, other ggml type
-  EXPECT_MSG(open_error(f), "tensor 't.f32' GGUF declaration (ggml type 0, 2 dims) disagrees");
+  EXPECT_MSG(open_error(resealed(f)),
+             "tensor 't.f32' GGUF declaration (ggml type 0, 2 dims) disagrees");
 }
 
 TEST_F(ModelFileTest, ChecksumMismatchNamesTheTensor) {
@@ -847,6 +888,222 @@ TEST_F(ModelFileTest, RandomByteFlipsNeverCrash) {
   }
   ::close(fd);
   EXPECT_LT(opened, iterations);
+}
+
+// ---------------------------------------------------------------------------------------------
+// The metadata checksum (FORMAT.md "Checksums").
+
+std::string metadata_mismatch(uint32_t stored, uint32_t computed) {
+  char buf[192];
+  std::snprintf(buf, sizeof buf,
+                "metadata checksum mismatch (stored 0x%08x, computed 0x%08x): the "
+                "hyper-parameters or the tensor directory were changed after the file was written",
+                stored, computed);
+  return buf;
+}
+
+TEST_F(ModelFileTest, MetadataChecksumIsTheLastEntryAndCoversTheWholeHeader) {
+  const KvAt& seal = walk_.kvs.back();
+  EXPECT_EQ(seal.key, "dvr.metadata.crc32");
+  EXPECT_EQ(seal.type, 4u);  // u32
+  const uint32_t stored = get<uint32_t>(valid_, seal.value_at);
+  EXPECT_EQ(stored, metadata_crc(valid_));
+  auto mf = ModelFile::open(valid_path_);
+  EXPECT_EQ(mf->metadata_crc32(), stored);
+  EXPECT_EQ(mf->get_int("dvr.metadata.crc32"), static_cast<int64_t>(stored));
+}
+
+TEST_F(ModelFileTest, MetadataChecksumRefusesAOneByteEditOfEachPartOfTheHeader) {
+  const uint32_t stored = get<uint32_t>(valid_, walk_.kv("dvr.metadata.crc32").value_at);
+  const uint64_t data_start = align64(walk_.header_end);
+  struct Edit {
+    const char* what;
+    uint64_t at;
+  };
+  const std::vector<Edit> edits = {
+      {"a hyper-parameter value", walk_.kv("diffvla_pp.test.f32").value_at + 1},
+      {"an f32 array element", walk_.kv("diffvla_pp.test.f32s").elems_at + 4},
+      {"a key name", walk_.kv("diffvla_pp.test.names").key_at + 8 + 3},
+      {"a string value", walk_.kv("general.name").value_at + 8},
+      {"a tensor dimension", walk_.tensor("t.f32").dims_at},
+      {"a tensor offset", walk_.tensor("t.i8").offset_at + 1},
+      {"a dvr.tensor.crc32 entry", walk_.kv("dvr.tensor.crc32").elems_at + 4 * 3},
+      {"a dvr.tensor.shape entry", walk_.kv("dvr.tensor.shape").elems_at},
+      {"the padding before the data section", data_start - 1},
+  };
+  ASSERT_LT(walk_.header_end, data_start) << "the reference header needs padding for this test";
+  for (const Edit& e : edits) {
+    SCOPED_TRACE(e.what);
+    Bytes f = valid_;
+    f[e.at] ^= 0x01;
+    const std::string expect = metadata_mismatch(stored, metadata_crc(f));
+    EXPECT_MSG(open_error(f), expect);
+    // Checked whether or not the tensors are verified.
+    OpenOptions no_verify;
+    no_verify.verify_checksums = false;
+    EXPECT_MSG(open_error(f, no_verify), expect);
+  }
+  // The stored checksum itself.
+  Bytes f = valid_;
+  const uint64_t value_at = walk_.kv("dvr.metadata.crc32").value_at;
+  f[value_at] ^= 0x80;
+  EXPECT_MSG(open_error(f), metadata_mismatch(stored ^ 0x80u, stored));
+}
+
+TEST_F(ModelFileTest, AFormatVersion1FileIsToldToBeReexported) {
+  // A version-1 file as that version's writers made it: no checksum entry.
+  const KvAt& seal = walk_.kv("dvr.metadata.crc32");
+  Bytes f = splice_header(valid_, seal.key_at, seal.end - seal.key_at, {});
+  put<uint64_t>(f, 16, walk_.n_kv - 1);
+  put<uint32_t>(f, walk_.kv("dvr.format_version").value_at, 1);
+  const std::string expect =
+      "format version 1 predates the metadata checksum (format version 2): re-export it with "
+      "this release's dvr_model tools";
+  EXPECT_MSG(open_error(f), expect);
+  // The version is read before the checksum, so the message is the same with the entry present.
+  f = valid_;
+  put<uint32_t>(f, walk_.kv("dvr.format_version").value_at, 1);
+  EXPECT_MSG(open_error(f), expect);
+}
+
+TEST_F(ModelFileTest, ChecksumEntryMissingMisplacedOrOfTheWrongKindIsRefused) {
+  const KvAt& seal = walk_.kv("dvr.metadata.crc32");
+  const Bytes entry(valid_.begin() + static_cast<std::ptrdiff_t>(seal.key_at),
+                    valid_.begin() + static_cast<std::ptrdiff_t>(seal.end));
+  // Missing.
+  Bytes f = splice_header(valid_, seal.key_at, seal.end - seal.key_at, {});
+  put<uint64_t>(f, 16, walk_.n_kv - 1);
+  EXPECT_MSG(open_error(f), "metadata key 'dvr.metadata.crc32' is missing (format version 2 ends "
+                            "the metadata with it)");
+  // Not last: moved to the front of the metadata, sealed for its new place.
+  f = splice_header(valid_, seal.key_at, seal.end - seal.key_at, {});
+  put<uint64_t>(f, 16, walk_.n_kv - 1);
+  f = splice_header(f, 24, 0, entry);
+  put<uint64_t>(f, 16, walk_.n_kv);
+  f = resealed(f);
+  EXPECT_MSG(open_error(f), "metadata key 'dvr.metadata.crc32' is entry #0 of " +
+                                std::to_string(walk_.n_kv) +
+                                "; the format requires it to be the last");
+  // An i32 instead of a u32, same bytes otherwise.
+  f = valid_;
+  put<uint32_t>(f, seal.type_at, 5);
+  EXPECT_MSG(open_error(f), "metadata key 'dvr.metadata.crc32' has kind i32, expected u32");
+  // A file cut inside the padding before the data section.
+  const uint64_t data_start = align64(walk_.header_end);
+  f = valid_;
+  f.resize(data_start - 1);
+  EXPECT_MSG(open_error(f), "truncated: the padding after the tensor infos needs " +
+                                std::to_string(data_start - walk_.header_end) +
+                                " bytes at offset " + std::to_string(walk_.header_end));
+}
+
+TEST(ModelWriter, RefusesToLetCallersSetTheChecksumKey) {
+  ModelWriter w;
+  try {
+    w.set_u32("dvr.metadata.crc32", 0);
+    ADD_FAILURE() << "no error";
+  } catch (const Error& e) {
+    EXPECT_MSG(std::string(e.what()), "written by the format");
+  }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Finite values.
+
+TEST_F(ModelFileTest, NonFiniteFloatMetadataIsRefusedNamingTheKeyAndElement) {
+  const float inf = std::numeric_limits<float>::infinity();
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  ModelWriter w;
+  w.set_f32("k.f32_inf", inf);
+  // What a double of -1e39 becomes in an f32: out of range, so infinite.
+  w.set_f32("k.f32_overflow", -inf);
+  w.set_f32_array("k.f32s_nan", {1.0f, 2.0f, nan, 4.0f});
+  w.set_f64("k.f64_large", 1e39);  // finite as the f64 it is stored as
+  w.set_f64("k.f64_inf", std::numeric_limits<double>::infinity());
+  w.set_f32_array("k.f32s_ok", {1.0f, -3.5f});
+  const std::string path = dir_ + "/nonfinite.dvr";
+  w.write(path);
+  auto mf = ModelFile::open(path);  // the getters check, not open
+  auto msg = [&](const std::function<void()>& fn) {
+    try {
+      fn();
+    } catch (const Error& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  EXPECT_MSG(msg([&] { mf->get_float("k.f32_inf"); }),
+             path + ": metadata key 'k.f32_inf' is inf, not a finite f32 value");
+  EXPECT_MSG(msg([&] { mf->get_float("k.f32_inf", 1.0); }), "'k.f32_inf' is inf");
+  EXPECT_MSG(msg([&] { mf->get_float("k.f32_overflow"); }), "'k.f32_overflow' is -inf");
+  EXPECT_MSG(msg([&] { mf->get_float_array("k.f32s_nan"); }),
+             "metadata key 'k.f32s_nan' element 2 is nan, not a finite f32 value");
+  EXPECT_EQ(mf->get_float("k.f64_large"), 1e39);
+  EXPECT_MSG(msg([&] { mf->get_float("k.f64_inf"); }), "'k.f64_inf' is inf, not a finite f64");
+  EXPECT_EQ(mf->get_float_array("k.f32s_ok"), (std::vector<double>{1.0, -3.5}));
+  EXPECT_EQ(mf->get_float("k.missing", 2.5), 2.5);
+}
+
+// A file whose only tensors are `f32` (f32 values) and `f16` (f16 bits), plus bit patterns of
+// inf in an i32 and a u8 tensor, which are not floats and are left alone.
+std::string write_float_tensors(const std::string& path, const std::vector<float>& f32,
+                                const std::vector<uint16_t>& f16) {
+  ModelWriter w;
+  w.add_tensor("x.f32", DType::f32, {static_cast<int64_t>(f32.size())}, f32.data(),
+               f32.size() * 4);
+  w.add_tensor("x.f16", DType::f16, {static_cast<int64_t>(f16.size())}, f16.data(),
+               f16.size() * 2);
+  const std::vector<int32_t> i32(8, 0x7f800000);
+  w.add_tensor("x.i32", DType::i32, {8}, i32.data(), 32);
+  const Bytes q(34, 0xff);
+  w.add_tensor("x.q8", DType::u8, {1, 32}, q.data(), q.size(), "q8_0_x4");
+  w.write(path);
+  return path;
+}
+
+TEST_F(ModelFileTest, NonFiniteWeightsAreRefusedWhenVerifyingAndAcceptedWithout) {
+  OpenOptions no_verify;
+  no_verify.verify_checksums = false;
+  const std::vector<float> ok32 = values_f32(200);
+  const std::vector<uint16_t> ok16 = bits_f16(300);
+  EXPECT_NO_THROW(ModelFile::open(write_float_tensors(dir_ + "/ok.dvr", ok32, ok16)));
+
+  struct Case {
+    std::string name, expect;
+    std::vector<float> f32;
+    std::vector<uint16_t> f16;
+  };
+  std::vector<Case> cases;
+  std::vector<float> v = ok32;
+  v[17] = std::numeric_limits<float>::infinity();
+  cases.push_back({"f32 inf", "tensor 'x.f32' element 17 is inf: the weights are not finite", v,
+                   ok16});
+  v = ok32;
+  v[199] = -std::numeric_limits<float>::infinity();
+  v[150] = std::numeric_limits<float>::quiet_NaN();  // the first one is reported
+  cases.push_back({"f32 nan", "tensor 'x.f32' element 150 is nan", v, ok16});
+  // Past the first 64-element block and the first 256 KiB step of the pass.
+  v = values_f32(100000);
+  v[70001] = -std::numeric_limits<float>::infinity();
+  cases.push_back({"f32 far", "tensor 'x.f32' element 70001 is -inf", v, ok16});
+  std::vector<uint16_t> h = ok16;
+  h[5] = 0x7c00;  // +inf
+  cases.push_back({"f16 inf", "tensor 'x.f16' element 5 is inf: the weights are not finite",
+                   ok32, h});
+  h = ok16;
+  h[299] = 0xfe00;  // a NaN with the sign bit set
+  cases.push_back({"f16 nan", "tensor 'x.f16' element 299 is nan", ok32, h});
+  for (const Case& c : cases) {
+    SCOPED_TRACE(c.name);
+    const std::string path = write_float_tensors(dir_ + "/bad_weights.dvr", c.f32, c.f16);
+    try {
+      ModelFile::open(path);
+      ADD_FAILURE() << "opened";
+    } catch (const Error& e) {
+      EXPECT_MSG(std::string(e.what()), path + ": " + c.expect);
+    }
+    EXPECT_NO_THROW(ModelFile::open(path, no_verify));
+  }
 }
 
 // Run by tests/weights/model_file_cross.py: reads the file the Python writer made and writes the

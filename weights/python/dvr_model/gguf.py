@@ -24,7 +24,7 @@ import numpy as np
 GGUF_MAGIC = b"GGUF"
 GGUF_VERSION = 3
 ALIGNMENT = 64
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: the metadata checksum (KEY_METADATA_CRC32); version 1 files are refused
 ARCHITECTURE = "diffvla_pp"
 ROW_MAJOR = "row_major"
 
@@ -45,6 +45,7 @@ KEY_TENSOR_LAYOUT = "dvr.tensor.layout"
 KEY_TENSOR_RANK = "dvr.tensor.rank"
 KEY_TENSOR_SHAPE = "dvr.tensor.shape"
 KEY_TENSOR_CRC32 = "dvr.tensor.crc32"
+KEY_METADATA_CRC32 = "dvr.metadata.crc32"  # the last entry; CRC-32 of the header outside it
 
 GGML_F32, GGML_F16, GGML_I8, GGML_I32 = 0, 1, 24, 26
 GGML_TYPE_SIZE = {GGML_F32: 4, GGML_F16: 2, GGML_I8: 1, GGML_I32: 4}
@@ -298,17 +299,21 @@ class ModelWriter:
                 (KEY_TENSOR_LAYOUT, Kind.ARRAY, Kind.STRING, [t.layout for t in ts]),
                 (KEY_TENSOR_RANK, Kind.ARRAY, Kind.U32, [len(t.shape) for t in ts]),
                 (KEY_TENSOR_SHAPE, Kind.ARRAY, Kind.I64, [d for t in ts for d in t.shape]),
-                (KEY_TENSOR_CRC32, Kind.ARRAY, Kind.U32, crcs)]
+                (KEY_TENSOR_CRC32, Kind.ARRAY, Kind.U32, crcs),
+                (KEY_METADATA_CRC32, Kind.U32, None, 0)]  # sealed by _seal
         return kvs
 
     def _header(self, crcs):
-        """The header bytes and the file offset of the CRC array's first element."""
+        """The header bytes (not yet sealed), the file offset of the CRC array's first element and
+        the checksum entry's (start, value offset, end)."""
         out = bytearray()
         kvs = self._kvs(crcs)
         out += GGUF_MAGIC + struct.pack("<IQQ", GGUF_VERSION, len(self._tensors), len(kvs))
         crc_at = None
         for key, kind, elem, v in kvs:
+            seal = (len(out),)
             out += _pack_string(key) + struct.pack("<I", kind)
+            seal += (len(out),)
             if kind == Kind.ARRAY:
                 out += struct.pack("<IQ", elem, len(v))
                 if key == KEY_TENSOR_CRC32:
@@ -323,6 +328,7 @@ class ModelWriter:
                 out += _pack_string(v)
             else:
                 out += struct.pack(_SCALAR_FMT[kind], v)
+        seal += (len(out),)  # the checksum entry is the last one
         offset = 0
         for t in self._tensors:
             gtype, dims = gguf_decl(t.dtype, t.layout, t.shape, t.nbytes)
@@ -330,13 +336,14 @@ class ModelWriter:
             out += struct.pack(f"<{len(dims)}Q", *dims) + struct.pack("<IQ", gtype, offset)
             offset = _align_up(offset + t.nbytes)
         out += b"\0" * (_align_up(len(out)) - len(out))
-        return bytes(out), crc_at
+        return out, crc_at, seal
 
     def write(self, path):
         """Writes the file atomically: a temporary file in the same directory, then rename.
-        Tensors are streamed in chunks; their CRC-32s are patched into the header at the end."""
+        Tensors are streamed in chunks; their CRC-32s are patched into the header at the end,
+        then the header is sealed with the metadata checksum over the patched bytes."""
         path = os.fspath(path)
-        header, crc_at = self._header([0] * len(self._tensors))
+        header, crc_at, seal = self._header([0] * len(self._tensors))
         tmp = f"{path}.tmp.{os.getpid()}.py"
         fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
         try:
@@ -357,8 +364,11 @@ class ModelWriter:
                     crcs.append(crc)
                     del view, data
                     f.write(b"\0" * (_align_up(t.nbytes) - t.nbytes))
-                f.seek(crc_at)
-                f.write(np.asarray(crcs, dtype="<u4").tobytes())
+                crc_bytes = np.asarray(crcs, dtype="<u4").tobytes()
+                header[crc_at:crc_at + len(crc_bytes)] = crc_bytes
+                _seal(header, seal)
+                f.seek(0)
+                f.write(header)
                 f.flush()
                 os.fsync(f.fileno())
             os.replace(tmp, path)
@@ -368,6 +378,17 @@ class ModelWriter:
             except FileNotFoundError:
                 pass
             raise
+
+
+def _metadata_crc32(header, begin, end):
+    """The metadata checksum: CRC-32 of the header bytes before the checksum entry [begin, end)
+    and after it, up to the data section."""
+    return zlib.crc32(header[end:], zlib.crc32(header[:begin]))
+
+
+def _seal(header, seal):
+    begin, value_at, end = seal
+    header[value_at:value_at + 4] = struct.pack("<I", _metadata_crc32(header, begin, end))
 
 
 def _pack_string(s):
@@ -409,8 +430,12 @@ class _Cursor:
         return v[0] if len(v) == 1 else v
 
     def string(self, what):
+        at = self.pos
         n = self.unpack("<Q", what)
-        self.need(n, what)
+        if n > len(self.buf) - self.pos:  # a corrupt length or a cut file: cannot tell which
+            self.fail(f"corrupt or truncated: {what} declares {n} bytes (length at offset {at}), "
+                      f"more than the {len(self.buf) - self.pos} bytes left of the file's "
+                      f"{len(self.buf)}")
         s = bytes(self.buf[self.pos:self.pos + n])
         self.pos += n
         try:
@@ -428,13 +453,16 @@ def _read_value(c, kind, key):
             c.fail(f"metadata key '{key}' is an array of arrays, which this format does not use")
         if elem not in Kind.__members__.values():
             c.fail(f"unknown metadata array element type {elem} for key '{key}'")
+        count_at = c.pos
         n = c.unpack("<Q", f"array length of '{key}'")
         size = 8 if elem == Kind.STRING else struct.calcsize(_SCALAR_FMT[Kind(elem)])
         if n > MAX_ARRAY_ELEMENTS:
             c.fail(f"metadata key '{key}' declares {n} array elements (this format allows at most "
                    f"{MAX_ARRAY_ELEMENTS})")
         if n > (len(c.buf) - c.pos) // size:
-            c.fail(f"truncated: metadata key '{key}' declares {n} array elements")
+            c.fail(f"corrupt or truncated: metadata key '{key}' declares {n} array elements "
+                   f"(count at offset {count_at}, at least {size} bytes each), more than the "
+                   f"{len(c.buf) - c.pos} bytes left of the file's {len(c.buf)}")
         if elem == Kind.STRING:
             return Kind(elem), [c.string(f"element of '{key}'") for _ in range(n)]
         fmt = _SCALAR_FMT[Kind(elem)]
@@ -460,16 +488,21 @@ class ModelFile:
     reader is the authority and checks more; this one is for tests and inspection).
 
     metadata: key -> value (int, float, bool, str, or list); kinds: key -> Kind (arrays as
-    (Kind.ARRAY, element Kind)); tensors: TensorInfo list in directory order."""
+    (Kind.ARRAY, element Kind)); tensors: TensorInfo list in directory order; metadata_crc32:
+    the verified metadata checksum.
 
-    def __init__(self, path, verify_checksums=True):
+    verify_checksums: check the tensors' CRC-32s (the metadata checksum is checked either way).
+    accept_format_1: also read a format version 1 file, which has no metadata checksum; only for
+    rewriting such a file in the current format (golden.reseal)."""
+
+    def __init__(self, path, verify_checksums=True, accept_format_1=False):
         self.path = os.fspath(path)
         with open(self.path, "rb") as f:
             size = os.fstat(f.fileno()).st_size
             self._map = mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) if size else b""
         self._buf = memoryview(self._map)
         try:
-            self._parse(verify_checksums)
+            self._parse(verify_checksums, accept_format_1)
         except BaseException:
             self.close()
             raise
@@ -485,7 +518,7 @@ class ModelFile:
     def __exit__(self, *exc):
         self.close()
 
-    def _parse(self, verify):
+    def _parse(self, verify, accept_format_1):
         c = _Cursor(self._buf, self.path)
         magic = bytes(c.buf[:4]) if len(c.buf) >= 4 else None
         c.need(4, "magic")
@@ -501,9 +534,12 @@ class ModelFile:
             c.fail(f"the header declares {n_kv} metadata entries and {n_tensors} tensors (this "
                    f"format allows at most {MAX_METADATA_ENTRIES} and {MAX_TENSORS})")
         if n_kv > (len(c.buf) - c.pos) // 14 or n_tensors > (len(c.buf) - c.pos) // 33:
-            c.fail("truncated: the header declares more entries than the file can hold")
+            c.fail(f"corrupt or truncated: the header declares {n_kv} metadata entries and "
+                   f"{n_tensors} tensors, more than the file's {len(c.buf)} bytes can hold")
         self.metadata, self.kinds = {}, {}
-        for _ in range(n_kv):
+        seal = None  # (entry index, start, end) of the checksum entry
+        for k in range(n_kv):
+            begin = c.pos
             key = c.string("metadata key")
             if not key:
                 c.fail("empty metadata key")
@@ -515,6 +551,8 @@ class ModelFile:
                 self.kinds[key], self.metadata[key] = (Kind.ARRAY, v[0]), v[1]
             else:
                 self.kinds[key], self.metadata[key] = Kind(kind), v
+            if key == KEY_METADATA_CRC32:
+                seal = (k, begin, c.pos)
         raw, names = [], set()
         for _ in range(n_tensors):
             name = c.string("tensor name")
@@ -538,9 +576,44 @@ class ModelFile:
                 c.fail(f"tensor '{name}' dimensions overflow")
             raw.append((name, dims, gtype, offset, n))
 
+        self.data_start = _align_up(c.pos)
+        # The format version first: a version-1 file has no checksum and must be re-exported.
+        if self.kinds.get(KEY_FORMAT_VERSION) != Kind.U32:
+            c.fail(f"metadata key '{KEY_FORMAT_VERSION}' is missing or not a u32")
+        version = self.metadata[KEY_FORMAT_VERSION]
+        self.metadata_crc32 = None
+        if version == 1 and not accept_format_1:
+            c.fail("format version 1 predates the metadata checksum (format version 2): re-export "
+                   "it with this release's dvr_model tools")
+        if version not in (FORMAT_VERSION, 1):
+            c.fail(f"format version {version} is not supported (this build reads "
+                   f"{FORMAT_VERSION})")
+        if version == FORMAT_VERSION:
+            where = f"metadata key '{KEY_METADATA_CRC32}'"
+            if seal is None:
+                c.fail(f"{where} is missing (format version {FORMAT_VERSION} ends the metadata "
+                       "with it)")
+            if seal[0] != n_kv - 1:
+                c.fail(f"{where} is entry #{seal[0]} of {n_kv}; the format requires it to be the "
+                       "last")
+            kind = self.kinds[KEY_METADATA_CRC32]
+            if kind != Kind.U32:
+                shown = (f"array of {kind[1].name.lower()}" if isinstance(kind, tuple)
+                         else kind.name.lower())
+                c.fail(f"{where} has kind {shown}, expected u32")
+            if self.data_start > len(c.buf):
+                c.fail(f"truncated: the padding after the tensor infos needs "
+                       f"{self.data_start - c.pos} bytes at offset {c.pos}, the file has "
+                       f"{len(c.buf)} bytes")
+            stored = self.metadata[KEY_METADATA_CRC32]
+            computed = _metadata_crc32(c.buf[:self.data_start], seal[1], seal[2])
+            if computed != stored:
+                c.fail(f"metadata checksum mismatch (stored 0x{stored:08x}, computed "
+                       f"0x{computed:08x}): the hyper-parameters or the tensor directory were "
+                       "changed after the file was written")
+            self.metadata_crc32 = stored
         if self.kinds.get(KEY_ALIGNMENT) != Kind.U32 or self.metadata[KEY_ALIGNMENT] != ALIGNMENT:
             c.fail(f"metadata key '{KEY_ALIGNMENT}' must be a u32 equal to {ALIGNMENT}")
-        self.data_start = _align_up(c.pos)
         expected = 0
         for name, dims, gtype, offset, n in raw:
             if offset % ALIGNMENT:
@@ -554,9 +627,6 @@ class ModelFile:
                    f"{self.data_start + expected}")
         if self.metadata.get(KEY_ARCHITECTURE) != ARCHITECTURE:
             c.fail(f"'{KEY_ARCHITECTURE}' is not '{ARCHITECTURE}'")
-        if (self.kinds.get(KEY_FORMAT_VERSION) != Kind.U32
-                or self.metadata[KEY_FORMAT_VERSION] != FORMAT_VERSION):
-            c.fail(f"'{KEY_FORMAT_VERSION}' must be a u32 equal to {FORMAT_VERSION}")
         arrays = {}
         for key, elem in ((KEY_TENSOR_DTYPE, Kind.U32), (KEY_TENSOR_LAYOUT, Kind.STRING),
                           (KEY_TENSOR_RANK, Kind.U32), (KEY_TENSOR_SHAPE, Kind.I64),
@@ -632,7 +702,8 @@ def main(argv):
         return 1
     with mf:
         print(f"{mf.path}: GGUF v{mf.version}, {len(mf.metadata)} metadata keys, "
-              f"{len(mf.tensors)} tensors, data at {mf.data_start}")
+              f"{len(mf.tensors)} tensors, data at {mf.data_start}, metadata checksum "
+              f"0x{mf.metadata_crc32:08x}")
         for key, v in mf.metadata.items():
             kind = mf.kinds[key]
             if isinstance(kind, tuple):
