@@ -6,6 +6,7 @@ python3 -m dvr_model export-vla ...        export the VLA branch with seeded wei
 python3 -m dvr_model export ...            export both branches (or either) into one file
 python3 -m dvr_model convert-hf ...        convert CLIP / LLaVA / Vicuna safetensors (VLA branch)
 python3 -m dvr_model golden-vla ...        run the VLA reference on the sample scene, store outputs
+python3 -m dvr_model golden-reseal DIR...  rewrite golden files in the current model-file format
 python3 -m dvr_model bench-reference ...   time the E2E reference's forward pass on a scene
 (`python3 -m dvr_model COMMAND --help` for the options.)"""
 
@@ -21,6 +22,7 @@ def _main(argv):
         "export": lambda: __import__("dvr_model.export", fromlist=["main"]).main,
         "convert-hf": lambda: __import__("dvr_model.convert_hf", fromlist=["main"]).main,
         "golden-vla": lambda: __import__("dvr_model.golden_vla", fromlist=["main"]).main,
+        "golden-reseal": lambda: __import__("dvr_model.golden_reseal", fromlist=["main"]).main,
         "bench-reference": lambda: __import__("dvr_model.bench_reference", fromlist=["main"]).main,
     }
     if len(argv) >= 2 and argv[1] in commands:
