@@ -387,7 +387,7 @@ TensorCheck verify_tensor(const TensorInfo& ti) {
 }
 
 // "inf", "-inf" or "nan" for the element of an f32 / f16 tensor the scan found.
-std::string non_finite_element(const TensorInfo& ti, int64_t index) {
+std::string non_finite_name(const TensorInfo& ti, int64_t index) {
   const unsigned char* p = static_cast<const unsigned char*>(ti.data);
   bool nan = false, negative = false;
   if (ti.dtype == DType::f32) {
@@ -402,6 +402,21 @@ std::string non_finite_element(const TensorInfo& ti, int64_t index) {
     negative = (x >> 15) != 0;
   }
   return nan ? "nan" : negative ? "-inf" : "inf";
+}
+
+// The verification's verdict on one tensor, "" when it passes. A changed byte is reported as a
+// checksum mismatch; a matching checksum over non-finite values means the weights were written
+// that way.
+std::string tensor_check_problem(const TensorInfo& ti, const TensorCheck& r) {
+  if (r.crc != ti.crc32) {
+    return "tensor '" + ti.name + "' checksum mismatch (stored " + hex32(ti.crc32) +
+           ", computed " + hex32(r.crc) + ")";
+  }
+  if (r.non_finite >= 0) {
+    return "tensor '" + ti.name + "' element " + std::to_string(r.non_finite) + " is " +
+           non_finite_name(ti, r.non_finite) + ": the weights are not finite";
+  }
+  return "";
 }
 
 class Mapping {
@@ -793,20 +808,9 @@ std::unique_ptr<ModelFile> ModelFile::open_checked(const std::string& path,
       const size_t t = static_cast<size_t>(order[static_cast<size_t>(k)]);
       computed[t] = verify_tensor(mf->tensors_[t]);
     }
-    // A changed byte is reported as a checksum mismatch; a matching checksum over non-finite
-    // values means the weights were written that way.
     for (size_t t = 0; t < mf->tensors_.size(); ++t) {
-      const TensorInfo& ti = mf->tensors_[t];
-      if (computed[t].crc != ti.crc32) {
-        fail_file(path, "tensor '" + ti.name + "' checksum mismatch (stored " + hex32(ti.crc32) +
-                            ", computed " + hex32(computed[t].crc) + ")");
-      }
-      if (computed[t].non_finite >= 0) {
-        fail_file(path, "tensor '" + ti.name + "' element " +
-                            std::to_string(computed[t].non_finite) + " is " +
-                            non_finite_element(ti, computed[t].non_finite) +
-                            ": the weights are not finite");
-      }
+      const std::string problem = tensor_check_problem(mf->tensors_[t], computed[t]);
+      if (!problem.empty()) fail_file(path, problem);
     }
   }
 
@@ -958,6 +962,10 @@ const TensorInfo& ModelFile::expect_tensor(const std::string& name, DType dtype,
     throw Error(where + "has layout '" + t.layout + "', expected '" + layout + "'");
   }
   return t;
+}
+
+std::string ModelFile::tensor_problem(const TensorInfo& t) const {
+  return tensor_check_problem(t, verify_tensor(t));
 }
 
 uint64_t ModelFile::tensor_bytes() const {

@@ -118,6 +118,11 @@ class ModelFile {
                                   const std::string& layout = "row_major") const;
   // Bytes of weights mapped.
   uint64_t tensor_bytes() const;
+  // What open()'s verification would find wrong with one tensor of this file: "" when its
+  // CRC-32 matches and (f32 and f16 tensors) every value is finite, else the problem in open()'s
+  // words without the path, e.g. "tensor 'x' element 17 is inf: the weights are not finite". For
+  // tools that list every bad tensor of a file opened without verification.
+  std::string tensor_problem(const TensorInfo& t) const;
 
  private:
   ModelFile() = default;

@@ -842,11 +842,13 @@ TEST_F(ModelFileTest, ChecksumMismatchNamesTheTensor) {
                 bitwise_crc32(changed.data(), changed.size()));
   EXPECT_MSG(open_error(f), expect);
 
-  // The same file opens when checksums are not verified.
+  // The same file opens when checksums are not verified; tensor_problem() names the tensor.
   write_bytes(dir_ + "/flipped.dvr", f);
   OpenOptions no_verify;
   no_verify.verify_checksums = false;
-  EXPECT_NO_THROW(ModelFile::open(dir_ + "/flipped.dvr", no_verify));
+  auto mf = ModelFile::open(dir_ + "/flipped.dvr", no_verify);
+  EXPECT_EQ(mf->tensor_problem(mf->tensor("t.i32")), expect);
+  EXPECT_EQ(mf->tensor_problem(mf->tensor("t.i8")), "");
 }
 
 TEST_F(ModelFileTest, RandomByteFlipsNeverCrash) {
@@ -1102,7 +1104,13 @@ TEST_F(ModelFileTest, NonFiniteWeightsAreRefusedWhenVerifyingAndAcceptedWithout)
     } catch (const Error& e) {
       EXPECT_MSG(std::string(e.what()), path + ": " + c.expect);
     }
-    EXPECT_NO_THROW(ModelFile::open(path, no_verify));
+    // Without verification it opens, and tensor_problem() says the same about each tensor.
+    auto mf = ModelFile::open(path, no_verify);
+    const bool f32_bad = c.expect.find("'x.f32'") != std::string::npos;
+    EXPECT_MSG(mf->tensor_problem(mf->tensor(f32_bad ? "x.f32" : "x.f16")), c.expect);
+    EXPECT_EQ(mf->tensor_problem(mf->tensor(f32_bad ? "x.f16" : "x.f32")), "");
+    EXPECT_EQ(mf->tensor_problem(mf->tensor("x.i32")), "");
+    EXPECT_EQ(mf->tensor_problem(mf->tensor("x.q8")), "");
   }
 }
 
