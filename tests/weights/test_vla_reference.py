@@ -29,6 +29,8 @@ GOLDEN_TINY = os.path.join(REPO, "tests", "golden", "vla_tiny")
 E2E_GOLDEN_TINY = os.path.join(REPO, "tests", "golden", "e2e_tiny")
 TINY = vla_config("tiny")
 PROVENANCE_KEYS = ("general.name", "general.description", "diffvla_pp.vla.weights_source")
+# The metadata checksum covers the provenance keys too, so it differs with them.
+PROVENANCE_DEPENDENT_KEYS = PROVENANCE_KEYS + ("dvr.metadata.crc32",)
 
 
 def export_tiny(path, seed=1, attn=qlayouts.Q4_0_X16, ffn=qlayouts.Q4_0_X16, source=None,
@@ -621,7 +623,7 @@ class Converter(unittest.TestCase):
             for t in x.tensors:
                 self.assertEqual(bytes(x.tensor_bytes(t)), bytes(y.tensor_bytes(t.name)), t.name)
             for k, v in x.metadata.items():
-                if k not in PROVENANCE_KEYS:
+                if k not in PROVENANCE_DEPENDENT_KEYS:
                     self.assertEqual(y.metadata[k], v, k)
             return x.metadata["diffvla_pp.vla.weights_source"], y.metadata[
                 "diffvla_pp.vla.weights_source"]
