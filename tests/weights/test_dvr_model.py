@@ -157,6 +157,31 @@ class DvrModelTest(unittest.TestCase):
         self.assertIn("'dvr.metadata.crc32' has kind i32, expected u32",
                       self.open_bytes(bytes(data)))
 
+    def version_1_bytes(self):
+        """The file as a format version 1 writer would have written it: no checksum entry."""
+        entries, header_end = self.walk()
+        start, _, end = entries["dvr.metadata.crc32"]
+        with ModelFile(self.path) as mf:
+            data_start = mf.data_start
+        header = bytearray(self.bytes[:start] + self.bytes[end:header_end])
+        (n_kv,) = struct.unpack_from("<Q", self.bytes, 16)
+        header[16:24] = struct.pack("<Q", n_kv - 1)
+        _, version_at, _ = entries["dvr.format_version"]
+        header[version_at:version_at + 4] = struct.pack("<I", 1)
+        header += b"\0" * (-len(header) % 64)
+        return bytes(header) + self.bytes[data_start:]
+
+    def test_a_version_1_file_rewritten_in_the_current_format_is_what_the_writer_writes(self):
+        from dvr_model.golden_reseal import copy_model_file
+        old = os.path.join(self.dir, "v1.dvr")
+        with open(old, "wb") as f:
+            f.write(self.version_1_bytes())
+        self.assertIn("format version 1 predates", self.open_bytes(self.version_1_bytes()))
+        new = os.path.join(self.dir, "v2.dvr")
+        copy_model_file(old, new, {})
+        with open(new, "rb") as f:
+            self.assertEqual(f.read(), self.bytes)
+
     def test_writer_refuses_the_checksum_key(self):
         with self.assertRaisesRegex(ModelFileError, "written by the format"):
             ModelWriter().set_u32("dvr.metadata.crc32", 0)
