@@ -108,8 +108,10 @@ int cmd_inspect(const std::vector<std::string>& argv) {
   OpenOptions oo;
   oo.verify_checksums = false;  // checked tensor by tensor below, so every mismatch is listed
   auto m = ModelFile::open(a.positional()[0], oo);
-  std::printf("file      %s\nsize      %s (%" PRIu64 " bytes)\nformat    GGUF v%u\n", m->path().c_str(),
-              format_bytes(m->file_size()).c_str(), m->file_size(), m->gguf_version());
+  std::printf("file      %s\nsize      %s (%" PRIu64 " bytes)\nformat    GGUF v%u, model format version %" PRId64
+              "\nmetadata  checksum ok (crc32 %08x over the header, every key and the tensor directory)\n",
+              m->path().c_str(), format_bytes(m->file_size()).c_str(), m->file_size(), m->gguf_version(),
+              m->get_int("dvr.format_version"), m->metadata_crc32());
   std::printf("\nmetadata (%zu keys)\n", m->metadata().size());
   for (const auto& kv : m->metadata()) {
     if (kv.first.rfind("dvr.tensor.", 0) == 0) continue;  // the per-tensor directory, shown below
@@ -118,27 +120,28 @@ int cmd_inspect(const std::vector<std::string>& argv) {
   std::printf("\ntensors (%zu, %s)\n", m->tensors().size(), format_bytes(m->tensor_bytes()).c_str());
   std::printf("  %-40s %-5s %-18s %-16s %12s %12s  %s\n", "name", "type", "shape", "layout", "bytes",
               "offset", "crc32");
-  size_t bad = 0;
+  std::vector<std::string> problems;
   for (const TensorInfo& t : m->tensors()) {
     std::string status = "-";
     if (!a.has("no-verify")) {
-      const bool ok = crc32(t.data, t.nbytes) == t.crc32;
-      bad += ok ? 0 : 1;
-      status = ok ? "ok" : "MISMATCH";
+      const std::string problem = m->tensor_problem(t);
+      if (!problem.empty()) problems.push_back(problem);
+      status = problem.empty() ? "ok" : "BAD";
     }
     std::printf("  %-40s %-5s %-18s %-16s %12" PRIu64 " %12" PRIu64 "  %08x %s\n", t.name.c_str(),
                 dtype_name(t.dtype), shape_str(t.shape).c_str(), t.layout.c_str(), t.nbytes, t.offset,
                 t.crc32, status.c_str());
   }
   if (a.has("no-verify")) {
-    std::printf("\nchecksums not verified (--no-verify)\n");
+    std::printf("\ntensor checksums and values not verified (--no-verify)\n");
     return 0;
   }
-  if (bad) {
-    std::printf("\n%zu of %zu tensor checksums do NOT match\n", bad, m->tensors().size());
+  if (!problems.empty()) {
+    std::printf("\n%zu of %zu tensors fail verification:\n", problems.size(), m->tensors().size());
+    for (const std::string& p : problems) std::printf("  %s\n", p.c_str());
     return 1;
   }
-  std::printf("\nall %zu tensor checksums ok\n", m->tensors().size());
+  std::printf("\nall %zu tensor checksums ok, every f32/f16 value finite\n", m->tensors().size());
   return 0;
 }
 

@@ -112,6 +112,12 @@ copy_model(MODEL, bad, "e2e.plan.offset.fc1.bias", two_infs)
 p = diffvla("run", "--model", bad, "--scene", SCENE, "--repeat", "1", expect=1)
 check("e2e.plan.offset.fc1.bias" in p.stderr and "finite" in p.stderr,
       f"inf weights: refused at open naming the tensor: {p.stderr.strip()[:300]}")
+p = diffvla("inspect", bad, expect=1)
+check("e2e.plan.offset.fc1.bias" in p.stdout and "not finite" in p.stdout,
+      f"inspect lists the non-finite tensor: {p.stdout[-300:]}")
+p = diffvla("inspect", MODEL, expect=0)
+check("metadata  checksum ok" in p.stdout and "model format version 2" in p.stdout,
+      "inspect reports the metadata checksum and the format version")
 p, doc = run_json("inf_weights", bad, SCENE, "--no-verify", expect=3)
 expect_failed_cycle("inf weights, --no-verify", p, doc, "no_valid_candidate")
 p, doc = run_json("inf_weights_off", bad, SCENE, "--no-verify", "--vla", "off", expect=3)
