@@ -1,5 +1,5 @@
 add_library(dvr_graph STATIC
-  ir.cpp json.cpp ops.cpp plan.cpp
+  ir.cpp json.cpp ops.cpp plan.cpp calibration.cpp
   ops/dense.cpp ops/vision.cpp ops/tensor.cpp ops/norm.cpp ops/attention.cpp ops/planning.cpp
   ops/llm.cpp
   passes/memory_plan.cpp

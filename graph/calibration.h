@@ -3,6 +3,7 @@
 // anchors, the projection filter's camera) and its image inputs (native sizes) depend on. A model
 // file stores a default rig (`diffvla_pp.cameras.*`); a scene's own calibration replaces it when
 // the plan is compiled.
+#include <cstdint>
 #include <string>
 #include <vector>
 
@@ -28,8 +29,16 @@ struct Calibration {
   }
 };
 
+// Refuses a rig that would make the projections degenerate (docs/SCENE_FORMAT.md "Plausible
+// values"): per camera a name of [A-Za-z0-9_], unique; width, height in 1..32768; K upper
+// triangular with fx, fy in [1, 1e6] px, |skew| <= 1e6, the principal point within
+// [-width, 2 width] x [-height, 2 height] and the last row exactly 0 0 1; R_c2e a proper rotation
+// (R^T R = I within 1e-3 per entry, det within 1e-2 of +1); |t_c2e| <= 100 m; every value finite.
+// Throws dvr::Error "<source>: camera <name>: <field> ..." naming the first offending value.
+void validate_calibration(const Calibration& cal, const std::string& source);
+
 // The rig stored in the model file (`diffvla_pp.cameras.*`); throws dvr::Error naming a missing or
-// inconsistent key.
+// inconsistent key, or the validate_calibration problem.
 Calibration calibration_from_model(const ModelFile& model);
 
 }  // namespace dvr

@@ -721,6 +721,7 @@ Calibration calibration_from_model(const ModelFile& m) {
     for (int j = 0; j < 3; ++j) c.t_c2e[j] = static_cast<float>(t[3 * i + j]);
     cal.cameras.push_back(c);
   }
+  validate_calibration(cal, m.path() + ": diffvla_pp.cameras");
   return cal;
 }
 
