@@ -1,6 +1,9 @@
 #pragma once
-// A small JSON reader for the files a scene carries (calibration.json, ego.json). Errors name the
-// file, the line and the column.
+// A small JSON reader for the files a scene carries (calibration.json, ego.json). Strict RFC 8259
+// (docs/SCENE_FORMAT.md "Strict JSON"): the number grammar exactly, the RFC's escapes only (a
+// surrogate pair is one code point, a lone surrogate is refused), valid UTF-8, no control
+// characters in strings, no duplicate member names, at most 64 levels of nesting, nothing after
+// the value. Errors name the file, the line and the column.
 #include <cstdint>
 #include <string>
 #include <utility>
@@ -19,6 +22,8 @@ class JsonValue {
   bool is(Type t) const { return type_ == t; }
   // Typed access; throws dvr::Error naming `what` (e.g. "CAM_F0.width") and the expected type.
   double number(const std::string& what) const;
+  // A number as written in the file (e.g. "1e39"), for messages about its value.
+  const std::string& number_text(const std::string& what) const;
   const std::string& str(const std::string& what) const;
   const std::vector<JsonValue>& array(const std::string& what) const;
   // Member of an object, or nullptr; throws if this is not an object.
