@@ -16,6 +16,21 @@ constexpr int kEgoFrameValues = 8;
 constexpr float kEgoMaxSpeedMps = 100.0f;    // |vx|, |vy|: 360 km/h
 constexpr float kEgoMaxAccelMps2 = 50.0f;    // |ax|, |ay|: about 5 g
 
+// Empty when value `v` of a frame's field `field` (0 vx, 1 vy, 2 ax, 3 ay) is within the limits;
+// otherwise why not, without the field and value (e.g. "is outside [-100, 100] m/s"), so that
+// the scene reader can name the JSON field and the number as written.
+inline std::string check_ego_field(int field, float v) {
+  const float limit = field < 2 ? kEgoMaxSpeedMps : kEgoMaxAccelMps2;
+  if (!std::isfinite(v)) return "is not finite";
+  if (!(std::fabs(v) <= limit)) {
+    char buf[96];
+    std::snprintf(buf, sizeof buf, "is outside [-%g, %g] %s", static_cast<double>(limit),
+                  static_cast<double>(limit), field < 2 ? "m/s" : "m/s^2");
+    return buf;
+  }
+  return "";
+}
+
 // Empty when `ego` (kEgoStatusValues floats) is within the limits; otherwise what is wrong, naming
 // the frame and the field (e.g. "t-2 vx = inf is not finite").
 inline std::string check_ego_status(const float* ego) {
@@ -40,15 +55,9 @@ inline std::string check_ego_status(const float* ego) {
     }
     for (int j = 0; j < 4; ++j) {
       const float v = o[4 + j];
-      const float limit = j < 2 ? kEgoMaxSpeedMps : kEgoMaxAccelMps2;
-      if (!std::isfinite(v)) {
-        std::snprintf(buf, sizeof buf, "%s %s = %g is not finite", kFrames[f], kFields[j], static_cast<double>(v));
-        return buf;
-      }
-      if (!(std::fabs(v) <= limit)) {
-        std::snprintf(buf, sizeof buf, "%s %s = %g is outside [-%g, %g] %s", kFrames[f], kFields[j],
-                      static_cast<double>(v), static_cast<double>(limit), static_cast<double>(limit),
-                      j < 2 ? "m/s" : "m/s^2");
+      const std::string why = check_ego_field(j, v);
+      if (!why.empty()) {
+        std::snprintf(buf, sizeof buf, "%s %s = %g %s", kFrames[f], kFields[j], static_cast<double>(v), why.c_str());
         return buf;
       }
     }
