@@ -1,8 +1,14 @@
 #include "runtime/scene.h"
 
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
 #include <algorithm>
-#include <fstream>
-#include <sstream>
+#include <cctype>
+#include <cerrno>
+#include <cmath>
+#include <cstring>
 
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
@@ -10,6 +16,7 @@
 
 #include "kernels/arbiter/arbiter.h"
 #include "kernels/core/error.h"
+#include "runtime/input_limits.h"
 #include "runtime/json_value.h"
 #include "runtime/session.h"
 
@@ -17,46 +24,347 @@ namespace dvr {
 
 namespace {
 
-std::string read_text(const std::string& path) {
-  std::ifstream f(path, std::ios::binary);
-  if (!f) throw Error(path + ": cannot open");
-  std::ostringstream ss;
-  ss << f.rdbuf();
-  if (f.bad()) throw Error(path + ": read error");
-  return ss.str();
+const char* file_type_name(mode_t m) {
+  if (S_ISDIR(m)) return "a directory";
+  if (S_ISCHR(m)) return "a character device";
+  if (S_ISBLK(m)) return "a block device";
+  if (S_ISFIFO(m)) return "a FIFO";
+  if (S_ISSOCK(m)) return "a socket";
+  return "not a regular file";
 }
 
-bool file_exists(const std::string& path) {
-  std::ifstream f(path);
-  return static_cast<bool>(f);
+// Closes the descriptor on every path out of read_scene_file.
+struct Fd {
+  int fd = -1;
+  ~Fd() {
+    if (fd >= 0) ::close(fd);
+  }
+};
+
+// Whether a directory entry exists at `path` (a dangling or looping link counts: reading it then
+// says what is wrong instead of "no image").
+bool entry_exists(const std::string& path) {
+  struct stat st {};
+  if (::lstat(path.c_str(), &st) == 0) return true;
+  return errno != ENOENT && errno != ENOTDIR;
+}
+
+uint32_t be32(const uint8_t* p) {
+  return (uint32_t{p[0]} << 24) | (uint32_t{p[1]} << 16) | (uint32_t{p[2]} << 8) | uint32_t{p[3]};
+}
+uint32_t be16(const uint8_t* p) { return (uint32_t{p[0]} << 8) | uint32_t{p[1]}; }
+
+// CRC-32 of PNG chunks (ISO 3309 / ITU-T V.42 polynomial, reflected: 0xEDB88320).
+uint32_t crc32(const uint8_t* p, size_t n) {
+  static const std::array<uint32_t, 256> table = [] {
+    std::array<uint32_t, 256> t{};
+    for (uint32_t i = 0; i < 256; ++i) {
+      uint32_t c = i;
+      for (int k = 0; k < 8; ++k) c = (c & 1) ? 0xEDB88320u ^ (c >> 1) : c >> 1;
+      t[i] = c;
+    }
+    return t;
+  }();
+  uint32_t c = 0xFFFFFFFFu;
+  for (size_t i = 0; i < n; ++i) c = table[(c ^ p[i]) & 0xFF] ^ (c >> 8);
+  return c ^ 0xFFFFFFFFu;
+}
+
+const uint8_t kPngSignature[8] = {0x89, 'P', 'N', 'G', 0x0D, 0x0A, 0x1A, 0x0A};
+
+bool looks_png(const std::string& b) { return b.size() >= 8 && std::memcmp(b.data(), kPngSignature, 8) == 0; }
+bool looks_jpeg(const std::string& b) {
+  return b.size() >= 3 && static_cast<uint8_t>(b[0]) == 0xFF && static_cast<uint8_t>(b[1]) == 0xD8 &&
+         static_cast<uint8_t>(b[2]) == 0xFF;
+}
+
+struct ImageHeader {
+  int64_t width = 0, height = 0;
+};
+
+std::string hex_byte(unsigned b) {
+  const char* d = "0123456789ABCDEF";
+  return std::string{d[(b >> 4) & 15], d[b & 15]};
+}
+
+// The PNG's structure (PNG specification, ISO/IEC 15948): the signature, IHDR first with the
+// properties docs/SCENE_FORMAT.md promises (bit depth 8, no interlacing), every chunk's length and
+// CRC, PLTE where the colour type needs it, consecutive IDATs, IEND last and nothing after it.
+// Checked in full before libpng sees the bytes, so that a malformed file gets our refusal instead
+// of a libpng message or a silently partial decode.
+ImageHeader check_png(const std::string& bytes, const std::string& path) {
+  auto fail = [&](const std::string& msg) { throw Error(path + ": " + msg); };
+  if (!looks_png(bytes)) {
+    if (looks_jpeg(bytes)) fail("holds JPEG data, but its name says PNG");
+    fail("is not a PNG file (no PNG signature)");
+  }
+  const uint8_t* d = reinterpret_cast<const uint8_t*>(bytes.data());
+  const uint64_t size = bytes.size();
+  uint64_t pos = 8;
+  ImageHeader h;
+  int colour = -1;
+  bool plte = false, iend = false;
+  int idat_state = 0;  // 0: none yet, 1: in the run of IDATs, 2: after it
+  for (int index = 0; !iend; ++index) {
+    if (pos == size) fail("truncated: it ends without an IEND chunk");
+    if (size - pos < 12)
+      fail("truncated: the chunk at byte " + std::to_string(pos) + " runs past the end of the file");
+    const uint32_t len = be32(d + pos);
+    if (len > 0x7FFFFFFFu) fail("the chunk at byte " + std::to_string(pos) + " has an invalid length");
+    const uint8_t* type = d + pos + 4;
+    for (int i = 0; i < 4; ++i)
+      if (!((type[i] >= 'A' && type[i] <= 'Z') || (type[i] >= 'a' && type[i] <= 'z')))
+        fail("the chunk at byte " + std::to_string(pos) + " has an invalid type");
+    const std::string name(reinterpret_cast<const char*>(type), 4);
+    if (size - pos - 12 < len)
+      fail("truncated: chunk " + name + " at byte " + std::to_string(pos) + " has " + std::to_string(len) +
+           " bytes of data, the file ends before");
+    const uint8_t* data = type + 4;
+    if (crc32(type, size_t{len} + 4) != be32(data + len))
+      fail("chunk " + name + " at byte " + std::to_string(pos) + " fails its CRC check (corrupt file)");
+    if (index == 0 && name != "IHDR") fail("the first chunk is " + name + ", not IHDR");
+    if (name == "IHDR") {
+      if (index != 0) fail("a second IHDR chunk");
+      if (len != 13) fail("the IHDR chunk has length " + std::to_string(len) + ", not 13");
+      h.width = be32(data);
+      h.height = be32(data + 4);
+      const int depth = data[8];
+      colour = data[9];
+      if (h.width == 0 || h.height == 0 || h.width > 0x7FFFFFFF || h.height > 0x7FFFFFFF)
+        fail("IHDR gives an invalid size " + std::to_string(h.width) + " x " + std::to_string(h.height));
+      if (colour != 0 && colour != 2 && colour != 3 && colour != 4 && colour != 6)
+        fail("IHDR has an invalid colour type " + std::to_string(colour));
+      if (depth != 8) fail("bit depth " + std::to_string(depth) + ": only 8-bit PNG images are supported");
+      if (data[10] != 0 || data[11] != 0) fail("IHDR has an unknown compression or filter method");
+      if (data[12] != 0) fail("interlaced PNG (Adam7): only non-interlaced PNG images are supported");
+    } else if (name == "PLTE") {
+      if (idat_state != 0 || plte) fail("a PLTE chunk after IDAT or a second one");
+      if (colour == 0 || colour == 4) fail("a PLTE chunk in a greyscale image");
+      if (len == 0 || len > 768 || len % 3 != 0) fail("the PLTE chunk has an invalid length");
+      plte = true;
+    } else if (name == "IDAT") {
+      if (idat_state == 2) fail("IDAT chunks are not consecutive");
+      if (colour == 3 && !plte) fail("a palette image without a PLTE chunk");
+      idat_state = 1;
+    } else if (name == "IEND") {
+      if (len != 0) fail("the IEND chunk is not empty");
+      if (idat_state == 0) fail("no IDAT chunk (no image data)");
+      iend = true;
+    } else if ((type[0] & 0x20) == 0) {
+      fail("unknown critical chunk " + name);  // the spec: a decoder must not skip these
+    }
+    if (idat_state == 1 && name != "IDAT") idat_state = 2;
+    pos += 12 + uint64_t{len};
+  }
+  if (pos != size) fail(std::to_string(size - pos) + " bytes after the IEND chunk");
+  return h;
+}
+
+// The JPEG's structure (ITU-T T.81, JFIF): SOI, marker segments with their lengths, one SOF0
+// (baseline) or SOF1 (extended sequential) frame with 8-bit precision and 1 or 3 components, its
+// scans (the entropy-coded data runs to the next marker; stuffed FF00 and RSTn belong to it), and
+// the EOI marker as the last two bytes. Progressive (SOF2), lossless, hierarchical and
+// arithmetic-coded frames are refused: docs/SCENE_FORMAT.md promises baseline JPEG only.
+ImageHeader check_jpeg(const std::string& bytes, const std::string& path) {
+  auto fail = [&](const std::string& msg) { throw Error(path + ": " + msg); };
+  if (!looks_jpeg(bytes)) {
+    if (looks_png(bytes)) fail("holds PNG data, but its name says JPEG");
+    fail("is not a JPEG file (no SOI marker)");
+  }
+  const uint8_t* d = reinterpret_cast<const uint8_t*>(bytes.data());
+  const size_t size = bytes.size();
+  size_t pos = 2;
+  ImageHeader h;
+  bool frame = false, scan = false;
+  for (;;) {
+    if (pos >= size) fail("truncated: it ends without the EOI marker (FFD9)");
+    if (d[pos] != 0xFF) fail("expected a marker at byte " + std::to_string(pos));
+    const size_t at = pos;
+    while (pos < size && d[pos] == 0xFF) ++pos;  // fill bytes
+    if (pos >= size) fail("truncated: it ends without the EOI marker (FFD9)");
+    const uint8_t m = d[pos++];
+    if (m == 0xD9) {
+      if (!scan) fail("an EOI marker before any image data");
+      if (pos != size) fail(std::to_string(size - pos) + " bytes after the EOI marker");
+      return h;
+    }
+    if (m == 0xD8) fail("a second SOI marker at byte " + std::to_string(at));
+    if (m == 0x01) continue;  // TEM: no length
+    if (m == 0x00 || (m >= 0xD0 && m <= 0xD7))
+      fail("unexpected marker FF" + hex_byte(m) + " at byte " + std::to_string(at));
+    if (size - pos < 2) fail("truncated: the segment at byte " + std::to_string(at) + " has no length");
+    const size_t len = be16(d + pos);
+    if (len < 2) fail("the segment at byte " + std::to_string(at) + " has an invalid length");
+    if (size - pos < len)
+      fail("truncated: the segment at byte " + std::to_string(at) + " runs past the end of the file");
+    const uint8_t* seg = d + pos + 2;
+    const size_t body = len - 2;
+    const bool sof = m >= 0xC0 && m <= 0xCF && m != 0xC4 && m != 0xC8 && m != 0xCC;
+    if (sof) {
+      if (m == 0xC2) fail("progressive JPEG: only baseline (sequential) JPEG images are supported");
+      if (m != 0xC0 && m != 0xC1)
+        fail("lossless, hierarchical or arithmetic-coded JPEG (SOF marker FF" + hex_byte(m) +
+             "): only baseline JPEG images are supported");
+      if (frame) fail("a second frame header");
+      if (body < 6) fail("the frame header is too short");
+      if (seg[0] != 8) fail(std::to_string(seg[0]) + "-bit JPEG: only 8-bit images are supported");
+      h.height = be16(seg + 1);
+      h.width = be16(seg + 3);
+      const int comps = seg[5];
+      if (h.height == 0 || h.width == 0)
+        fail("the frame header gives the size " + std::to_string(h.width) + " x " + std::to_string(h.height));
+      if (comps != 1 && comps != 3)
+        fail(std::to_string(comps) + " colour components: only greyscale or 3-component JPEG is supported");
+      if (body != 6 + 3 * static_cast<size_t>(comps)) fail("the frame header has an invalid length");
+      frame = true;
+    }
+    pos += len;
+    if (m == 0xDA) {
+      if (!frame) fail("a scan before the frame header");
+      scan = true;
+      // Entropy-coded data: up to an FF that is neither stuffing (FF00), a restart marker (RSTn)
+      // nor a fill byte.
+      for (;;) {
+        if (pos + 1 >= size) fail("truncated: the image data ends without the EOI marker (FFD9)");
+        const uint8_t n = d[pos + 1];
+        if (d[pos] == 0xFF && n != 0x00 && n != 0xFF && !(n >= 0xD0 && n <= 0xD7)) break;
+        ++pos;
+      }
+    }
+  }
+}
+
+// The extension in lower case with its dot ("" when none).
+std::string lower_extension(const std::string& path) {
+  const size_t slash = path.find_last_of('/');
+  const size_t dot = path.find_last_of('.');
+  if (dot == std::string::npos || (slash != std::string::npos && dot < slash)) return "";
+  std::string e = path.substr(dot);
+  for (char& c : e) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return e;
 }
 
 // The first of <base>.png, <base>.jpg, <base>.jpeg that exists, or "".
 std::string find_image(const std::string& base) {
   for (const char* ext : {".png", ".jpg", ".jpeg"}) {
-    if (file_exists(base + ext)) return base + ext;
+    if (entry_exists(base + ext)) return base + ext;
   }
   return "";
 }
 
-SceneImage read_image(const std::string& path, bool mask) {
-  cv::Mat m = cv::imread(path, mask ? cv::IMREAD_UNCHANGED : cv::IMREAD_COLOR);
-  if (m.empty()) throw Error(path + ": cannot decode the image (PNG or JPEG expected)");
-  if (m.depth() != CV_8U) throw Error(path + ": only 8-bit images are supported");
+// A whole number in 1..32768 (width, height).
+int64_t image_side(const JsonValue& v, const std::string& what) {
+  const double x = v.number(what);
+  if (!(x >= 1 && x <= static_cast<double>(kSceneImageMaxSide)) || x != std::floor(x))
+    throw Error(what + " = " + v.number_text(what) + " is not a whole number in 1..32768");
+  return static_cast<int64_t>(x);
+}
+
+// A JSON number as float32; refuses one that is finite as a double but not as a float (1e39).
+float f32_value(const JsonValue& v, const std::string& what) {
+  const float f = static_cast<float>(v.number(what));
+  if (!std::isfinite(f)) throw Error(what + " = " + v.number_text(what) + " is not finite as float32");
+  return f;
+}
+
+}  // namespace
+
+std::string read_scene_file(const std::string& path, size_t max_bytes) {
+  struct stat st {};
+  // stat follows links: the checks are about what would be read.
+  if (::stat(path.c_str(), &st) != 0) {
+    const int e = errno;
+    struct stat lst {};
+    if (e == ELOOP) throw Error(path + ": symbolic link loop (too many levels of symbolic links)");
+    if (e == ENOENT && ::lstat(path.c_str(), &lst) == 0 && S_ISLNK(lst.st_mode))
+      throw Error(path + ": dangling symbolic link (its target does not exist)");
+    if (e == ENOENT) throw Error(path + ": no such file");
+    throw Error(path + ": cannot open (" + std::strerror(e) + ")");
+  }
+  // Before opening: opening a device or a FIFO may block or have effects of its own.
+  if (!S_ISREG(st.st_mode)) throw Error(path + ": is " + file_type_name(st.st_mode) + ", not a regular file");
+  auto too_big = [&](uint64_t n) {
+    throw Error(path + ": is " + std::to_string(n) + " bytes, more than the limit of " + std::to_string(max_bytes) +
+                " bytes for this file");
+  };
+  if (static_cast<uint64_t>(st.st_size) > max_bytes) too_big(static_cast<uint64_t>(st.st_size));
+  // O_NONBLOCK: should the entry have been replaced by a FIFO since the stat, open does not wait
+  // for a writer; fstat on the descriptor then checks what was actually opened.
+  Fd f;
+  f.fd = ::open(path.c_str(), O_RDONLY | O_NONBLOCK | O_CLOEXEC | O_NOCTTY);
+  if (f.fd < 0) throw Error(path + ": cannot open (" + std::strerror(errno) + ")");
+  if (::fstat(f.fd, &st) != 0) throw Error(path + ": cannot stat (" + std::strerror(errno) + ")");
+  if (!S_ISREG(st.st_mode)) throw Error(path + ": is " + file_type_name(st.st_mode) + ", not a regular file");
+  if (static_cast<uint64_t>(st.st_size) > max_bytes) too_big(static_cast<uint64_t>(st.st_size));
+  // Reads to the end but never more than one byte past the limit, so a file that grows while it
+  // is read is refused too.
+  std::string out(static_cast<size_t>(st.st_size), '\0');
+  size_t have = 0;
+  for (;;) {
+    if (have == out.size()) {
+      if (out.size() > max_bytes) too_big(out.size());
+      out.resize(std::min(max_bytes + 1, std::max<size_t>(out.size() * 2, 4096)));
+    }
+    const ssize_t n = ::read(f.fd, &out[have], out.size() - have);
+    if (n < 0) {
+      if (errno == EINTR) continue;
+      throw Error(path + ": read error (" + std::strerror(errno) + ")");
+    }
+    if (n == 0) break;
+    have += static_cast<size_t>(n);
+  }
+  if (have > max_bytes) too_big(have);
+  out.resize(have);
+  return out;
+}
+
+SceneImage read_scene_image(const std::string& path, SceneImageKind kind, int64_t width,
+                            int64_t height) {
+  const bool mask = kind == SceneImageKind::mask;
+  if (!mask && (width < 1 || height < 1 || width > kSceneImageMaxSide || height > kSceneImageMaxSide))
+    throw Error(path + ": the expected image size " + std::to_string(width) + " x " + std::to_string(height) +
+                " is outside 1..32768");
+  const std::string ext = lower_extension(path);
+  const bool png = ext == ".png";
+  if (!png && (mask || (ext != ".jpg" && ext != ".jpeg")))
+    throw Error(path + ": " +
+                (mask ? "a drivable mask must be a .png file" : "an image must be a .png, .jpg or .jpeg file"));
+  const std::string bytes = read_scene_file(path, kSceneImageMaxBytes);
+  const ImageHeader h = png ? check_png(bytes, path) : check_jpeg(bytes, path);
+  // The size decides before any pixel is decoded: a small file may declare a huge image.
+  if (!mask && (h.width != width || h.height != height))
+    throw Error(path + ": image is " + std::to_string(h.width) + " x " + std::to_string(h.height) +
+                ", the calibration says " + std::to_string(width) + " x " + std::to_string(height));
+  if (mask && (h.width > kSceneImageMaxSide || h.height > kSceneImageMaxSide ||
+               h.width * h.height > kSceneMaskMaxPixels))
+    throw Error(path + ": mask is " + std::to_string(h.width) + " x " + std::to_string(h.height) +
+                ", more than the limit of 32768 per side and " + std::to_string(kSceneMaskMaxPixels) + " pixels");
+  cv::Mat m;
+  try {
+    // The bytes already read and checked, decoded as stored: applying an EXIF orientation would
+    // swap the width and height just checked.
+    const cv::Mat buf(1, static_cast<int>(bytes.size()), CV_8U, const_cast<char*>(bytes.data()));
+    m = cv::imdecode(buf, cv::IMREAD_COLOR | cv::IMREAD_IGNORE_ORIENTATION);
+  } catch (const cv::Exception& e) {
+    throw Error(path + ": cannot decode the image (" + e.what() + ")");
+  }
+  if (m.empty()) throw Error(path + ": cannot decode the image data");
+  if (m.depth() != CV_8U || m.channels() != 3 || m.cols != h.width || m.rows != h.height)
+    throw Error(path + ": the decoded image differs from its header");
   SceneImage img;
   img.path = path;
   img.width = m.cols;
   img.height = m.rows;
   if (mask) {
-    std::vector<cv::Mat> planes;
-    cv::split(m, planes);
-    cv::Mat first = planes[0];
-    if (m.channels() >= 3) first = planes[2];  // OpenCV stores BGR(A): the red plane is channel 0 in RGB
     img.channels = 1;
     img.pixels.resize(static_cast<size_t>(img.width * img.height));
-    for (int y = 0; y < m.rows; ++y)
+    // OpenCV gives BGR: the file's first channel (red, or the grey value) is plane 2.
+    for (int y = 0; y < m.rows; ++y) {
+      const uint8_t* row = m.ptr<uint8_t>(y);
       for (int x = 0; x < m.cols; ++x)
-        img.pixels[static_cast<size_t>(y * m.cols + x)] = first.at<uint8_t>(y, x) > 127 ? 1 : 0;
+        img.pixels[static_cast<size_t>(y) * static_cast<size_t>(m.cols) + static_cast<size_t>(x)] =
+            row[3 * x + 2] > 127 ? 1 : 0;
+    }
   } else {
     cv::Mat rgb;
     cv::cvtColor(m, rgb, cv::COLOR_BGR2RGB);
@@ -66,47 +374,34 @@ SceneImage read_image(const std::string& path, bool mask) {
   return img;
 }
 
-}  // namespace
-
-SceneImage read_scene_image(const std::string& path, SceneImageKind kind, int64_t width,
-                            int64_t height) {
-  SceneImage img = read_image(path, kind == SceneImageKind::mask);
-  if (kind == SceneImageKind::camera && (img.width != width || img.height != height))
-    throw Error(path + ": image is " + std::to_string(img.width) + " x " + std::to_string(img.height) +
-                ", the calibration says " + std::to_string(width) + " x " + std::to_string(height));
-  return img;
-}
-
 Calibration parse_calibration(const std::string& text, const std::string& source) {
   const JsonValue doc = JsonValue::parse(text, source);
   Calibration cal;
   for (const JsonValue& c : doc.at("cameras", source).array(source + ": cameras")) {
     CameraCalibration cc;
     cc.name = c.at("name", source + ": a camera").str(source + ": camera name");
-    const std::string what = source + ": camera " + cc.name;
-    if (cal.find(cc.name)) throw Error(what + " appears twice");
-    const double w = c.at("width", what).number(what + " width");
-    const double h = c.at("height", what).number(what + " height");
-    if (w < 1 || h < 1 || w > 32768 || h > 32768 || w != static_cast<int64_t>(w) || h != static_cast<int64_t>(h))
-      throw Error(what + " has an invalid image size");
-    cc.width = static_cast<int64_t>(w);
-    cc.height = static_cast<int64_t>(h);
-    const std::vector<JsonValue>& K = c.at("intrinsics", what).array(what + " intrinsics");
-    const std::vector<JsonValue>& R = c.at("rotation_c2e", what).array(what + " rotation_c2e");
-    if (K.size() != 3 || R.size() != 3) throw Error(what + ": intrinsics and rotation_c2e must be 3 x 3");
-    for (int r = 0; r < 3; ++r) {
-      const std::vector<double> kr = K[static_cast<size_t>(r)].numbers(3, what + " intrinsics row");
-      const std::vector<double> rr = R[static_cast<size_t>(r)].numbers(3, what + " rotation_c2e row");
-      for (int j = 0; j < 3; ++j) {
-        cc.K[r * 3 + j] = static_cast<float>(kr[static_cast<size_t>(j)]);
-        cc.R_c2e[r * 3 + j] = static_cast<float>(rr[static_cast<size_t>(j)]);
+    const std::string what = source + ": camera " + cc.name + ": ";
+    cc.width = image_side(c.at("width", what), what + "width");
+    cc.height = image_side(c.at("height", what), what + "height");
+    auto matrix = [&](const char* key, float* out) {
+      const std::vector<JsonValue>& rows = c.at(key, what).array(what + key);
+      if (rows.size() != 3) throw Error(what + key + " must have 3 rows, not " + std::to_string(rows.size()));
+      for (size_t r = 0; r < 3; ++r) {
+        const std::string row = what + key + "[" + std::to_string(r) + "]";
+        const std::vector<JsonValue>& vals = rows[r].array(row);
+        if (vals.size() != 3) throw Error(row + " must have 3 numbers, not " + std::to_string(vals.size()));
+        for (size_t j = 0; j < 3; ++j) out[r * 3 + j] = f32_value(vals[j], row + "[" + std::to_string(j) + "]");
       }
-    }
-    const std::vector<double> t = c.at("translation_c2e", what).numbers(3, what + " translation_c2e");
-    for (int j = 0; j < 3; ++j) cc.t_c2e[j] = static_cast<float>(t[static_cast<size_t>(j)]);
+    };
+    matrix("intrinsics", cc.K);
+    matrix("rotation_c2e", cc.R_c2e);
+    const std::vector<JsonValue>& t = c.at("translation_c2e", what).array(what + "translation_c2e");
+    if (t.size() != 3) throw Error(what + "translation_c2e must have 3 numbers, not " + std::to_string(t.size()));
+    for (size_t j = 0; j < 3; ++j)
+      cc.t_c2e[j] = f32_value(t[j], what + "translation_c2e[" + std::to_string(j) + "]");
     cal.cameras.push_back(cc);
   }
-  if (cal.cameras.empty()) throw Error(source + ": no cameras");
+  validate_calibration(cal, source);
   return cal;
 }
 
@@ -120,38 +415,52 @@ std::array<float, 32> parse_ego_status(const std::string& text, const std::strin
   for (const JsonValue& h : history) frames.push_back(&h);
   std::array<float, 32> ego{};
   for (size_t f = 0; f < 4; ++f) {
-    const std::string what = source + (f == 0 ? ": current" : ": history[" + std::to_string(f - 1) + "]");
-    const std::string& cmd = frames[f]->at("command", what).str(what + " command");
+    const std::string what = source + ": " + (f == 0 ? "current" : "history[" + std::to_string(f - 1) + "]");
+    const std::string& cmd = frames[f]->at("command", what).str(what + ".command");
     int ci = -1;
     for (int i = 0; i < kNavigationCommands; ++i)
       if (cmd == kNavigationCommandNames[i]) ci = i;
-    if (ci < 0) throw Error(what + ": unknown command '" + cmd + "' (left, straight, right or unknown)");
+    if (ci < 0) throw Error(what + ".command: unknown command '" + cmd + "' (left, straight, right or unknown)");
     if (f == 0 && command) *command = cmd;
-    const std::vector<double> v = frames[f]->at("velocity", what).numbers(2, what + " velocity");
-    const std::vector<double> a = frames[f]->at("acceleration", what).numbers(2, what + " acceleration");
-    float* o = ego.data() + f * 8;
+    float* o = ego.data() + f * kEgoFrameValues;
     o[ci] = 1.0f;
-    o[4] = static_cast<float>(v[0]);
-    o[5] = static_cast<float>(v[1]);
-    o[6] = static_cast<float>(a[0]);
-    o[7] = static_cast<float>(a[1]);
+    const char* keys[2] = {"velocity", "acceleration"};
+    for (int k = 0; k < 2; ++k) {
+      const std::string field = what + "." + keys[k];
+      const std::vector<JsonValue>& xy = frames[f]->at(keys[k], what).array(field);
+      if (xy.size() != 2) throw Error(field + " must have 2 numbers, not " + std::to_string(xy.size()));
+      for (int j = 0; j < 2; ++j) {
+        const std::string at = field + "[" + std::to_string(j) + "]";
+        const JsonValue& x = xy[static_cast<size_t>(j)];
+        const float v = f32_value(x, at);
+        // The limits are runtime/input_limits.h's (the planner's too), here with the field's name.
+        const std::string why = check_ego_field(2 * k + j, v);
+        if (!why.empty()) throw Error(at + " = " + x.number_text(at) + " " + why);
+        o[4 + 2 * k + j] = v;
+      }
+    }
   }
+  const std::string why = check_ego_status(ego.data());
+  if (!why.empty()) throw Error(source + ": " + why);
   return ego;
 }
 
-Scene load_scene(const std::string& dir, const std::vector<std::string>& cameras) {
+Scene load_scene(const std::string& dir, const std::vector<std::string>& cameras, bool read_masks) {
   Scene s;
   s.dir = dir;
-  s.calibration = parse_calibration(read_text(dir + "/calibration.json"), dir + "/calibration.json");
-  s.ego_status = parse_ego_status(read_text(dir + "/ego.json"), dir + "/ego.json", &s.command);
+  s.calibration = parse_calibration(read_scene_file(dir + "/calibration.json", kSceneJsonMaxBytes),
+                                    dir + "/calibration.json");
+  s.ego_status = parse_ego_status(read_scene_file(dir + "/ego.json", kSceneJsonMaxBytes), dir + "/ego.json",
+                                  &s.command);
   for (const std::string& cam : cameras) {
     const CameraCalibration* cc = s.calibration.find(cam);
     if (!cc) throw Error(dir + "/calibration.json: no camera '" + cam + "' (the model uses it)");
     const std::string path = find_image(dir + "/cameras/" + cam);
     if (path.empty()) throw Error(dir + "/cameras: no image for camera '" + cam + "' (" + cam + ".png or .jpg)");
     s.images[cam] = read_scene_image(path, SceneImageKind::camera, cc->width, cc->height);
+    // Only when asked: a mask the run does not use must not decide whether the scene loads.
     const std::string mask = dir + "/drivable/" + cam + ".png";
-    if (file_exists(mask)) s.drivable_masks[cam] = read_scene_image(mask, SceneImageKind::mask);
+    if (read_masks && entry_exists(mask)) s.drivable_masks[cam] = read_scene_image(mask, SceneImageKind::mask);
   }
   return s;
 }

@@ -75,6 +75,10 @@ if(NOT DVR_KERNELS_ONLY)
   set_tests_properties(test_e2e_golden PROPERTIES FIXTURES_REQUIRED e2e_tiny_model
                        ENVIRONMENT "DVR_E2E_MODEL=${CMAKE_CURRENT_BINARY_DIR}/e2e_tiny_seed1.dvr;DVR_E2E_GOLDEN_DIR=${_dvr_golden_tiny}")
   # Stored output hashes of the tiny model on the golden scene, checked on both architectures.
+  # Scene folders: validation of every file a scene brings in (docs/SCENE_FORMAT.md).
+  dvr_add_test(test_scene runtime/test_scene.cpp)
+  target_link_libraries(test_scene PRIVATE dvr_scene)
+  target_compile_definitions(test_scene PRIVATE DVR_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   dvr_add_test(test_e2e_hashes runtime/test_e2e_hashes.cpp)
   target_link_libraries(test_e2e_hashes PRIVATE dvr_scene)
   set_tests_properties(test_e2e_hashes PROPERTIES FIXTURES_REQUIRED e2e_tiny_model

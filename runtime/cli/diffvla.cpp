@@ -290,7 +290,7 @@ int run_scene(const Args& a, SessionOptions so, int repeat) {
     cameras = model_cameras(*m);
     if (model_has_branch(*m, "e2e")) drivable_cam = m->get_string("diffvla_pp.e2e.drivable.camera");
   }
-  const Scene scene = load_scene(a.get("scene"), cameras);
+  const Scene scene = load_scene(a.get("scene"), cameras, a.has("scene-mask"));
   so.calibration = scene.calibration;
   if (a.has("scene-mask")) {
     auto it = scene.drivable_masks.find(drivable_cam);
