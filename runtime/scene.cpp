@@ -80,6 +80,12 @@ bool looks_jpeg(const std::string& b) {
 
 struct ImageHeader {
   int64_t width = 0, height = 0;
+  int channels = 0;  // PNG: samples per pixel of the colour type
+  // PNG: the data of each IDAT chunk (offset, length) in the file: together the zlib stream.
+  std::vector<std::pair<size_t, size_t>> idat;
+  // PNG: where the critical chunks are (PLTE, the run of IDATs) and whether there are others.
+  size_t plte_begin = 0, plte_end = 0, idat_begin = 0, idat_end = 0;
+  bool ancillary = false;
 };
 
 std::string hex_byte(unsigned b) {
@@ -142,23 +148,279 @@ ImageHeader check_png(const std::string& bytes, const std::string& path) {
       if (colour == 0 || colour == 4) fail("a PLTE chunk in a greyscale image");
       if (len == 0 || len > 768 || len % 3 != 0) fail("the PLTE chunk has an invalid length");
       plte = true;
+      h.plte_begin = pos;
+      h.plte_end = pos + 12 + len;
     } else if (name == "IDAT") {
       if (idat_state == 2) fail("IDAT chunks are not consecutive");
       if (colour == 3 && !plte) fail("a palette image without a PLTE chunk");
+      if (idat_state == 0) h.idat_begin = pos;
+      h.idat_end = pos + 12 + len;
       idat_state = 1;
+      h.idat.emplace_back(pos + 8, len);
     } else if (name == "IEND") {
       if (len != 0) fail("the IEND chunk is not empty");
       if (idat_state == 0) fail("no IDAT chunk (no image data)");
       iend = true;
     } else if ((type[0] & 0x20) == 0) {
       fail("unknown critical chunk " + name);  // the spec: a decoder must not skip these
+    } else {
+      h.ancillary = true;
     }
     if (idat_state == 1 && name != "IDAT") idat_state = 2;
     pos += 12 + uint64_t{len};
   }
   if (pos != size) fail(std::to_string(size - pos) + " bytes after the IEND chunk");
+  h.channels = colour == 2 ? 3 : colour == 4 ? 2 : colour == 6 ? 4 : 1;
   return h;
 }
+
+// The image data of a PNG whose chunks check_png accepted: the zlib stream (RFC 1950) of deflate
+// blocks (RFC 1951) must inflate to exactly height rows of a filter type 0..4 and width x channels
+// bytes, with the right Adler-32 and nothing after it. Decoded here only to be checked (through a
+// 32 KiB window, so memory stays constant and the work is bounded by the expected size), so that
+// libpng never meets corrupt compressed data: it would print its own errors and, given too much
+// data, only warn and decode.
+class InflateCheck {
+ public:
+  InflateCheck(const std::string& file, const std::vector<std::pair<size_t, size_t>>& parts, uint64_t rows,
+               uint64_t stride, const std::string& path)
+      : file_(reinterpret_cast<const uint8_t*>(file.data())), parts_(parts), expected_(rows * stride),
+        stride_(stride), path_(path), window_(kWindow) {}
+
+  void run() {
+    const uint32_t cmf = byte(), flg = byte();
+    if ((cmf & 15) != 8 || (cmf >> 4) > 7 || (cmf * 256 + flg) % 31 != 0)
+      fail("the image data is not a zlib stream (bad header)");
+    if (flg & 0x20) fail("the image data's zlib stream asks for a preset dictionary");
+    max_distance_ = uint32_t{1} << ((cmf >> 4) + 8);
+    for (bool last = false; !last;) {
+      last = bits(1) != 0;
+      const uint32_t type = bits(2);
+      if (type == 0) {
+        stored();
+      } else if (type == 1) {
+        static const Huffman fixed_lit = fixed(true), fixed_dist = fixed(false);
+        codes(fixed_lit, fixed_dist);
+      } else if (type == 2) {
+        Huffman lit, dist;
+        dynamic(&lit, &dist);
+        codes(lit, dist);
+      } else {
+        fail("the image data has an invalid deflate block type");
+      }
+    }
+    if (out_ != expected_)
+      fail("the image data inflates to " + std::to_string(out_) + " bytes, less than the " +
+           std::to_string(expected_) + " of the size in IHDR");
+    align();  // the Adler-32 starts at the next byte boundary
+    uint32_t adler = 0;
+    for (int i = 0; i < 4; ++i) adler = (adler << 8) | byte();
+    if (adler != ((b_ << 16) | a_)) fail("the image data fails its Adler-32 check (corrupt file)");
+    size_t rest = 0;
+    for (size_t i = part_; i < parts_.size(); ++i) rest += parts_[i].second - (i == part_ ? pos_ : 0);
+    if (rest) fail(std::to_string(rest) + " bytes after the end of the image data's zlib stream");
+  }
+
+ private:
+  static constexpr size_t kWindow = 32768;
+  static constexpr uint32_t kAdlerMod = 65521;
+
+  // A canonical Huffman code (RFC 1951 3.2.2): codes of one length are consecutive, the first of
+  // each length follows from the counts; `symbols` lists the symbols in code order.
+  struct Huffman {
+    uint16_t count[16] = {};
+    uint16_t first[16] = {};
+    uint16_t offset[16] = {};
+    uint16_t symbols[288] = {};
+  };
+  enum class Use { lengths, literals, distances };
+
+  [[noreturn]] void fail(const std::string& msg) const { throw Error(path_ + ": " + msg); }
+
+  // The next byte of the stream, across the IDAT chunks.
+  uint32_t byte() {
+    while (part_ < parts_.size() && pos_ == parts_[part_].second) {
+      ++part_;
+      pos_ = 0;
+    }
+    if (part_ == parts_.size()) fail("truncated image data: the zlib stream ends early");
+    return file_[parts_[part_].first + pos_++];
+  }
+  // `count` (<= 16) bits, least significant first.
+  uint32_t bits(int count) {
+    while (have_ < count) {
+      buf_ |= byte() << have_;
+      have_ += 8;
+    }
+    const uint32_t v = buf_ & ((1u << count) - 1);
+    buf_ >>= count;
+    have_ -= count;
+    return v;
+  }
+  // Drops the bits left of the current byte.
+  void align() {
+    buf_ = 0;
+    have_ = 0;
+  }
+
+  // The code of `lengths` (0: symbol unused). Refuses what zlib refuses, so that libpng accepts
+  // everything this accepts: an over-subscribed code, and an incomplete one unless it is a single
+  // code of length 1 (never for the code-length code); no codes at all is allowed (distances).
+  Huffman build(const uint8_t* lengths, int n, Use use) const {
+    Huffman h;
+    for (int i = 0; i < n; ++i) h.count[lengths[i]]++;
+    h.count[0] = 0;
+    int max_len = 0, left = 1, code = 0;
+    for (int len = 1; len <= 15; ++len) {
+      left = 2 * left - h.count[len];
+      if (left < 0) fail("the image data has an over-subscribed Huffman code");
+      if (h.count[len]) max_len = len;
+      code = (code + h.count[len - 1]) << 1;
+      h.first[len] = static_cast<uint16_t>(code);
+      h.offset[len] = static_cast<uint16_t>(len == 1 ? 0 : h.offset[len - 1] + h.count[len - 1]);
+    }
+    if (max_len > 0 && left > 0 && (use == Use::lengths || max_len != 1))
+      fail("the image data has an incomplete Huffman code");
+    uint16_t next[16];
+    std::memcpy(next, h.offset, sizeof next);
+    for (int i = 0; i < n; ++i)
+      if (lengths[i]) h.symbols[next[lengths[i]]++] = static_cast<uint16_t>(i);
+    return h;
+  }
+  static Huffman fixed(bool literals) {
+    uint8_t len[288];
+    for (int i = 0; i < 288; ++i) len[i] = literals ? (i < 144 ? 8 : i < 256 ? 9 : i < 280 ? 7 : 8) : 5;
+    // Built without the completeness rule: the fixed distance code uses 30 of its 32 codes.
+    Huffman h;
+    const int n = literals ? 288 : 30;
+    for (int i = 0; i < n; ++i) h.count[len[i]]++;
+    int code = 0;
+    for (int l = 1; l <= 15; ++l) {
+      code = (code + h.count[l - 1]) << 1;
+      h.first[l] = static_cast<uint16_t>(code);
+      h.offset[l] = static_cast<uint16_t>(l == 1 ? 0 : h.offset[l - 1] + h.count[l - 1]);
+    }
+    uint16_t next[16];
+    std::memcpy(next, h.offset, sizeof next);
+    for (int i = 0; i < n; ++i) h.symbols[next[len[i]]++] = static_cast<uint16_t>(i);
+    return h;
+  }
+  // Reads one symbol: the code's bits come most significant first.
+  int decode(const Huffman& h) {
+    uint32_t code = 0;
+    for (int len = 1; len <= 15; ++len) {
+      code = (code << 1) | bits(1);
+      const uint32_t i = code - h.first[len];  // wraps (large) below the first code
+      if (i < h.count[len]) return h.symbols[h.offset[len] + i];
+    }
+    fail("the image data has an invalid Huffman code");
+  }
+
+  void put(uint8_t v) {
+    if (out_ == expected_) fail("the image data inflates to more than the size in IHDR");
+    if (row_left_ == 0) {
+      if (v > 4) fail("the image data has an invalid filter type " + std::to_string(v) + " at row " +
+                      std::to_string(out_ / stride_));
+      row_left_ = stride_;
+    }
+    --row_left_;
+    window_[static_cast<size_t>(out_) & (kWindow - 1)] = v;
+    ++out_;
+    a_ += v;
+    if (a_ >= kAdlerMod) a_ -= kAdlerMod;
+    b_ += a_;
+    if (b_ >= kAdlerMod) b_ -= kAdlerMod;
+  }
+
+  void stored() {
+    align();  // a stored block's length starts at the next byte boundary
+    const uint32_t len = byte() | (byte() << 8);
+    const uint32_t nlen = byte() | (byte() << 8);
+    if ((len ^ nlen) != 0xFFFF) fail("the image data has a stored block with a bad length");
+    for (uint32_t i = 0; i < len; ++i) put(static_cast<uint8_t>(byte()));
+  }
+
+  void dynamic(Huffman* lit, Huffman* dist) {
+    const int nlit = static_cast<int>(bits(5)) + 257, ndist = static_cast<int>(bits(5)) + 1;
+    const int ncode = static_cast<int>(bits(4)) + 4;
+    if (nlit > 286 || ndist > 30) fail("the image data has too many length or distance codes");
+    static const uint8_t kOrder[19] = {16, 17, 18, 0, 8, 7, 9, 6, 10, 5, 11, 4, 12, 3, 13, 2, 14, 1, 15};
+    uint8_t cl[19] = {};
+    for (int i = 0; i < ncode; ++i) cl[kOrder[i]] = static_cast<uint8_t>(bits(3));
+    const Huffman lengths_code = build(cl, 19, Use::lengths);
+    uint8_t len[286 + 30] = {};
+    for (int i = 0; i < nlit + ndist;) {
+      const int sym = decode(lengths_code);
+      if (sym < 16) {
+        len[i++] = static_cast<uint8_t>(sym);
+        continue;
+      }
+      uint8_t value = 0;
+      int repeat;
+      if (sym == 16) {
+        if (i == 0) fail("the image data repeats a code length before the first one");
+        value = len[i - 1];
+        repeat = 3 + static_cast<int>(bits(2));
+      } else if (sym == 17) {
+        repeat = 3 + static_cast<int>(bits(3));
+      } else {
+        repeat = 11 + static_cast<int>(bits(7));
+      }
+      if (i + repeat > nlit + ndist) fail("the image data's code lengths overrun their count");
+      while (repeat--) len[i++] = value;
+    }
+    if (len[256] == 0) fail("the image data's literal code has no end-of-block code");
+    *lit = build(len, nlit, Use::literals);
+    *dist = build(len + nlit, ndist, Use::distances);
+  }
+
+  void codes(const Huffman& lit, const Huffman& dist) {
+    // RFC 1951 3.2.5: length codes 257..285 and distance codes 0..29, base and extra bits.
+    static const std::array<uint16_t, 29> kLenBase = [] {
+      std::array<uint16_t, 29> b{};
+      b[0] = 3;
+      for (int i = 0; i < 27; ++i) b[static_cast<size_t>(i + 1)] = static_cast<uint16_t>(b[static_cast<size_t>(i)] + (1 << len_extra(i)));
+      b[28] = 258;
+      return b;
+    }();
+    static const std::array<uint32_t, 30> kDistBase = [] {
+      std::array<uint32_t, 30> b{};
+      b[0] = 1;
+      for (int i = 0; i < 29; ++i) b[static_cast<size_t>(i + 1)] = b[static_cast<size_t>(i)] + (1u << dist_extra(i));
+      return b;
+    }();
+    for (;;) {
+      const int sym = decode(lit);
+      if (sym < 256) {
+        put(static_cast<uint8_t>(sym));
+        continue;
+      }
+      if (sym == 256) return;
+      const int l = sym - 257;
+      if (l >= 29) fail("the image data has an invalid length code");
+      const uint32_t length = kLenBase[static_cast<size_t>(l)] + bits(len_extra(l));
+      const int d = decode(dist);
+      if (d >= 30) fail("the image data has an invalid distance code");
+      const uint32_t distance = kDistBase[static_cast<size_t>(d)] + bits(dist_extra(d));
+      if (distance > out_ || distance > max_distance_) fail("the image data refers back before its start");
+      for (uint32_t i = 0; i < length; ++i)
+        put(window_[static_cast<size_t>(out_ - distance) & (kWindow - 1)]);
+    }
+  }
+  static int len_extra(int l) { return l < 8 || l == 28 ? 0 : l / 4 - 1; }
+  static int dist_extra(int d) { return d < 4 ? 0 : d / 2 - 1; }
+
+  const uint8_t* file_;
+  const std::vector<std::pair<size_t, size_t>>& parts_;
+  size_t part_ = 0, pos_ = 0;  // the IDAT chunk being read and the offset in its data
+  uint32_t buf_ = 0;
+  int have_ = 0;
+  uint64_t expected_, stride_, out_ = 0, row_left_ = 0;
+  uint32_t max_distance_ = 0;
+  uint32_t a_ = 1, b_ = 0;
+  const std::string& path_;
+  std::vector<uint8_t> window_;
+};
 
 // The JPEG's structure (ITU-T T.81, JFIF): SOI, marker segments with their lengths, one SOF0
 // (baseline) or SOF1 (extended sequential) frame with 8-bit precision and 1 or 3 components, its
@@ -339,11 +601,27 @@ SceneImage read_scene_image(const std::string& path, SceneImageKind kind, int64_
                h.width * h.height > kSceneMaskMaxPixels))
     throw Error(path + ": mask is " + std::to_string(h.width) + " x " + std::to_string(h.height) +
                 ", more than the limit of 32768 per side and " + std::to_string(kSceneMaskMaxPixels) + " pixels");
+  std::string critical;  // the PNG without its ancillary chunks, when it has any
+  if (png) {
+    const uint64_t stride = 1 + static_cast<uint64_t>(h.width) * static_cast<uint64_t>(h.channels);
+    InflateCheck(bytes, h.idat, static_cast<uint64_t>(h.height), stride, path).run();
+    // The decoder gets the critical chunks only: decoding to 8-bit RGB uses nothing else (no
+    // gamma, colour profile, transparency or orientation is applied), and libpng would print
+    // warnings about malformed ancillary chunks.
+    if (h.ancillary) {
+      critical.reserve(8 + 25 + (h.plte_end - h.plte_begin) + (h.idat_end - h.idat_begin) + 12);
+      critical.append(bytes, 0, 33);  // the signature and IHDR
+      critical.append(bytes, h.plte_begin, h.plte_end - h.plte_begin);
+      critical.append(bytes, h.idat_begin, h.idat_end - h.idat_begin);
+      critical.append(bytes, bytes.size() - 12, 12);  // IEND, always last
+    }
+  }
+  const std::string& encoded = critical.empty() ? bytes : critical;
   cv::Mat m;
   try {
     // The bytes already read and checked, decoded as stored: applying an EXIF orientation would
     // swap the width and height just checked.
-    const cv::Mat buf(1, static_cast<int>(bytes.size()), CV_8U, const_cast<char*>(bytes.data()));
+    const cv::Mat buf(1, static_cast<int>(encoded.size()), CV_8U, const_cast<char*>(encoded.data()));
     m = cv::imdecode(buf, cv::IMREAD_COLOR | cv::IMREAD_IGNORE_ORIENTATION);
   } catch (const cv::Exception& e) {
     throw Error(path + ": cannot decode the image (" + e.what() + ")");

@@ -124,9 +124,10 @@ std::string patch_ihdr(std::string png, size_t offset_in_data, uint8_t value) {
 }
 
 // A greyscale PNG of w x h zero pixels that really decodes: a zlib stream of one fixed-Huffman
-// block, a literal 0 followed by length-258 distance-1 copies. 20000 x 20000 is about 2.4 MB.
-std::string zero_png(uint32_t w, uint32_t h) {
-  const uint64_t n = uint64_t{h} * (uint64_t{w} + 1);  // a filter byte (0) per row
+// block, a literal `first` followed by length-258 distance-1 copies. 20000 x 20000 is about
+// 2.4 MB. `extra` bytes more (or fewer) than the image needs; `first`: the first row's filter type.
+std::string zero_png(uint32_t w, uint32_t h, int64_t extra = 0, uint8_t first = 0) {
+  const uint64_t n = uint64_t{h} * (uint64_t{w} + 1) + static_cast<uint64_t>(extra);  // a filter byte per row
   std::string z = "\x78\x01";
   uint64_t acc = 0;
   int bits = 0;
@@ -144,7 +145,7 @@ std::string zero_png(uint32_t w, uint32_t h) {
   };
   put(1, 1);  // BFINAL
   put(1, 2);  // BTYPE 01: fixed codes
-  huff(0x30, 8);  // literal 0
+  huff(0x30u + first, 8);  // literal `first` (codes 0..143 are 8 bits from 0x30)
   uint64_t left = n - 1;
   while (left >= 258) {
     huff(0xC5, 8);  // length code 285: 258 bytes
@@ -154,7 +155,7 @@ std::string zero_png(uint32_t w, uint32_t h) {
   for (; left > 0; --left) huff(0x30, 8);
   huff(0, 7);  // end of block
   if (bits) put(0, 8 - bits);
-  const uint32_t adler = (static_cast<uint32_t>(n % 65521) << 16) | 1u;
+  const uint32_t adler = (static_cast<uint32_t>((n % 65521) * (1u + first) % 65521) << 16) | (1u + first);
   put_be32(z, adler);
   std::string ihdr;
   put_be32(ihdr, w);
@@ -164,10 +165,51 @@ std::string zero_png(uint32_t w, uint32_t h) {
          png_chunk("IEND", "");
 }
 
+// The IHDR data and the concatenated IDAT data of a PNG.
+std::pair<std::string, std::string> png_parts(const std::string& png) {
+  std::string ihdr, idat;
+  for (size_t pos = 8; pos + 12 <= png.size();) {
+    const uint8_t* p = reinterpret_cast<const uint8_t*>(png.data()) + pos;
+    const size_t len = (size_t{p[0]} << 24) | (size_t{p[1]} << 16) | (size_t{p[2]} << 8) | p[3];
+    const std::string type = png.substr(pos + 4, 4), data = png.substr(pos + 8, len);
+    if (type == "IHDR") ihdr = data;
+    if (type == "IDAT") idat += data;
+    pos += 12 + len;
+  }
+  return {ihdr, idat};
+}
+
+// A PNG of that IHDR and zlib stream (in IDAT chunks of `split` bytes), with `before` chunks
+// between IHDR and IDAT and `after` chunks between IDAT and IEND.
+std::string make_png(const std::string& ihdr, const std::string& idat, size_t split = 1 << 30,
+                     const std::string& before = "", const std::string& after = "") {
+  std::string out = std::string("\x89PNG\r\n\x1a\n", 8) + png_chunk("IHDR", ihdr) + before;
+  for (size_t i = 0; i < idat.size(); i += split) out += png_chunk("IDAT", idat.substr(i, split));
+  return out + after + png_chunk("IEND", "");
+}
+
 long max_rss_kib() {
   struct rusage u {};
   getrusage(RUSAGE_SELF, &u);
   return u.ru_maxrss;
+}
+
+// Runs f with stderr sent to a file; returns what was written there.
+std::string stderr_of(const std::function<void()>& f) {
+  std::fflush(stderr);
+  char tmpl[] = "/tmp/dvr_test_stderr_XXXXXX";
+  const int fd = mkstemp(tmpl);
+  const int saved = dup(2);
+  dup2(fd, 2);
+  f();
+  std::fflush(stderr);
+  dup2(saved, 2);
+  close(saved);
+  std::ifstream in(tmpl, std::ios::binary);
+  std::string out((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  close(fd);
+  unlink(tmpl);
+  return out;
 }
 
 class SceneTest : public ::testing::Test {
@@ -475,6 +517,73 @@ TEST_F(SceneTest, BytesAfterPngIendRefused) {
   EXPECT_ERROR_HAS(load(), "4 bytes after the IEND chunk");
 }
 
+TEST_F(SceneTest, PngCorruptDeflateDataRefusedBeforeDecoding) {
+  // Every CRC is right: only inflating the stream finds the damage.
+  const auto [ihdr, idat] = png_parts(encode(test_image(), ".png"));
+  std::string bad = idat;
+  bad[bad.size() / 2] = static_cast<char>(bad[bad.size() / 2] ^ 0x04);
+  write("cameras/CAM_F0.png", make_png(ihdr, bad));
+  EXPECT_ERROR_HAS(load(), "CAM_F0.png: the image data");
+  write("cameras/CAM_F0.png", make_png(ihdr, idat.substr(0, idat.size() - 8)));
+  EXPECT_ERROR_HAS(load(), "CAM_F0.png: truncated image data");
+  write("cameras/CAM_F0.png", make_png(ihdr, idat + "xx"));
+  EXPECT_ERROR_HAS(load(), "CAM_F0.png: 2 bytes after the end of the image data's zlib stream");
+}
+
+TEST_F(SceneTest, PngWithTooMuchImageDataRefused) {
+  // libpng itself only warns and decodes the first rows.
+  write("cameras/CAM_F0.png", zero_png(kW, kH, 100));
+  EXPECT_ERROR_HAS(load(), "CAM_F0.png: the image data inflates to more than the size in IHDR");
+}
+
+TEST_F(SceneTest, PngWithTooLittleImageDataRefused) {
+  write("cameras/CAM_F0.png", zero_png(kW, kH, -100));
+  EXPECT_ERROR_HAS(load(), "CAM_F0.png: the image data inflates to 428 bytes, less than the 528");
+}
+
+TEST_F(SceneTest, PngInvalidFilterTypeRefused) {
+  write("cameras/CAM_F0.png", zero_png(kW, kH, 0, 9));
+  EXPECT_ERROR_HAS(load(), "CAM_F0.png: the image data has an invalid filter type 9 at row 0");
+}
+
+TEST_F(SceneTest, PngOfEveryDeflateBlockTypeAccepted) {
+  // Stored (level 0), fixed and dynamic Huffman blocks, split over many IDAT chunks.
+  const cv::Mat img = test_image();
+  const std::vector<std::vector<int>> params = {
+      {cv::IMWRITE_PNG_COMPRESSION, 0},
+      {cv::IMWRITE_PNG_COMPRESSION, 9, cv::IMWRITE_PNG_STRATEGY, cv::IMWRITE_PNG_STRATEGY_FIXED},
+      {cv::IMWRITE_PNG_COMPRESSION, 9, cv::IMWRITE_PNG_STRATEGY, cv::IMWRITE_PNG_STRATEGY_HUFFMAN_ONLY},
+      {cv::IMWRITE_PNG_COMPRESSION, 9, cv::IMWRITE_PNG_STRATEGY, cv::IMWRITE_PNG_STRATEGY_RLE},
+      {cv::IMWRITE_PNG_COMPRESSION, 9}};
+  std::vector<uint8_t> want(size_t{kW * kH * 3});
+  for (int y = 0; y < kH; ++y)
+    for (int x = 0; x < kW; ++x)
+      for (int c = 0; c < 3; ++c) want[static_cast<size_t>((y * kW + x) * 3 + c)] = img.at<cv::Vec3b>(y, x)[2 - c];
+  for (const auto& p : params) {
+    SCOPED_TRACE(p.size() > 2 ? p[3] : -1);
+    const auto [ihdr, idat] = png_parts(encode(img, ".png", p));
+    write("cameras/CAM_F0.png", make_png(ihdr, idat, 37));
+    EXPECT_EQ(load().images.at("CAM_F0").pixels, want);
+  }
+}
+
+TEST_F(SceneTest, PngAncillaryChunksNotInterpreted) {
+  // A malformed gAMA, a tRNS an RGBA image may not have and a text chunk: CRCs right, contents
+  // ignored, so the pixels are the same and libpng has nothing to warn about.
+  const cv::Mat img = test_image(CV_8UC4);
+  const std::string plain = encode(img, ".png");
+  const auto [ihdr, idat] = png_parts(plain);
+  write("cameras/CAM_F0.png", plain);
+  const std::vector<uint8_t> want = load().images.at("CAM_F0").pixels;
+  write("cameras/CAM_F0.png", make_png(ihdr, idat, 1 << 30,
+                                       png_chunk("gAMA", "\x01") + png_chunk("tRNS", std::string(6, '\x01')),
+                                       png_chunk("tEXt", std::string("Comment\0x", 9))));
+  std::vector<uint8_t> got;
+  const std::string err = stderr_of([&] { got = load().images.at("CAM_F0").pixels; });
+  EXPECT_EQ(got, want);
+  EXPECT_EQ(err, "");
+}
+
 TEST_F(SceneTest, JpegBytesNamedPngRefused) {
   write("cameras/CAM_F0.png", encode(test_image(), ".jpg"));
   EXPECT_ERROR_HAS(load(), "CAM_F0.png: holds JPEG data, but its name says PNG");
@@ -567,24 +676,6 @@ TEST_F(SceneTest, JpegMaskRefused) {
                    "a drivable mask must be a .png file");
 }
 
-// Runs f with stderr sent to a file; returns what was written there.
-std::string stderr_of(const std::function<void()>& f) {
-  std::fflush(stderr);
-  char tmpl[] = "/tmp/dvr_test_stderr_XXXXXX";
-  const int fd = mkstemp(tmpl);
-  const int saved = dup(2);
-  dup2(fd, 2);
-  f();
-  std::fflush(stderr);
-  dup2(saved, 2);
-  close(saved);
-  std::ifstream in(tmpl, std::ios::binary);
-  std::string out((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  close(fd);
-  unlink(tmpl);
-  return out;
-}
-
 TEST_F(SceneTest, MalformedImagesRefusedWithoutLibraryMessages) {
   const std::string png = encode(test_image(), ".png");
   const std::string jpg = encode(test_image(), ".jpg");
@@ -592,6 +683,8 @@ TEST_F(SceneTest, MalformedImagesRefusedWithoutLibraryMessages) {
       {"cameras/CAM_F0.png", png.substr(0, png.size() - 30)},
       {"cameras/CAM_F0.png", patch_ihdr(png, 8, 16)},
       {"cameras/CAM_F0.png", std::string(png).replace(40, 1, "\x01")},
+      {"cameras/CAM_F0.png", make_png(png_parts(png).first, png_parts(png).second + "x")},
+      {"cameras/CAM_F0.png", zero_png(kW, kH, 1)},
       {"cameras/CAM_F0.jpg", jpg.substr(0, jpg.size() - 2)},
       {"cameras/CAM_F0.jpg", jpg.substr(0, jpg.size() / 2)},
   };
