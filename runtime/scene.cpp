@@ -212,18 +212,19 @@ class InflateCheck {
     if (out_ != expected_)
       fail("the image data inflates to " + std::to_string(out_) + " bytes, less than the " +
            std::to_string(expected_) + " of the size in IHDR");
+    reduce();
     align();  // the Adler-32 starts at the next byte boundary
     uint32_t adler = 0;
-    for (int i = 0; i < 4; ++i) adler = (adler << 8) | byte();
+    for (int i = 0; i < 4; ++i) adler = (adler << 8) | bits(8);
     if (adler != ((b_ << 16) | a_)) fail("the image data fails its Adler-32 check (corrupt file)");
-    size_t rest = 0;
+    size_t rest = static_cast<size_t>(have_ / 8);
     for (size_t i = part_; i < parts_.size(); ++i) rest += parts_[i].second - (i == part_ ? pos_ : 0);
     if (rest) fail(std::to_string(rest) + " bytes after the end of the image data's zlib stream");
   }
 
  private:
   static constexpr size_t kWindow = 32768;
-  static constexpr uint32_t kAdlerMod = 65521;
+  static constexpr uint32_t kAdlerMod = 65521, kAdlerRun = 5552;
 
   // A canonical Huffman code (RFC 1951 3.2.2): codes of one length are consecutive, the first of
   // each length follows from the counts; `symbols` lists the symbols in code order.
@@ -232,11 +233,23 @@ class InflateCheck {
     uint16_t first[16] = {};
     uint16_t offset[16] = {};
     uint16_t symbols[288] = {};
+    // The codes of up to kFastBits bits by the next kFastBits stream bits: symbol << 4 | length,
+    // 0 for longer codes (decoded bit by bit).
+    uint16_t fast[1 << 9] = {};
   };
+  static constexpr int kFastBits = 9;
   enum class Use { lengths, literals, distances };
 
   [[noreturn]] void fail(const std::string& msg) const { throw Error(path_ + ": " + msg); }
 
+  // Whether the stream has another byte.
+  bool more() {
+    while (part_ < parts_.size() && pos_ == parts_[part_].second) {
+      ++part_;
+      pos_ = 0;
+    }
+    return part_ < parts_.size();
+  }
   // The next byte of the stream, across the IDAT chunks.
   uint32_t byte() {
     while (part_ < parts_.size() && pos_ == parts_[part_].second) {
@@ -257,10 +270,11 @@ class InflateCheck {
     have_ -= count;
     return v;
   }
-  // Drops the bits left of the current byte.
+  // Drops the bits left of the current byte (whole bytes read ahead stay in the buffer).
   void align() {
-    buf_ = 0;
-    have_ = 0;
+    const int partial = have_ & 7;
+    buf_ >>= partial;
+    have_ -= partial;
   }
 
   // The code of `lengths` (0: symbol unused). Refuses what zlib refuses, so that libpng accepts
@@ -285,7 +299,19 @@ class InflateCheck {
     std::memcpy(next, h.offset, sizeof next);
     for (int i = 0; i < n; ++i)
       if (lengths[i]) h.symbols[next[lengths[i]]++] = static_cast<uint16_t>(i);
+    fill_fast(&h);
     return h;
+  }
+  // The stream holds a code's bits first bit lowest, so the table index is the code reversed.
+  static void fill_fast(Huffman* h) {
+    for (int len = 1; len <= kFastBits; ++len)
+      for (uint32_t k = 0; k < h->count[len]; ++k) {
+        const uint32_t code = h->first[len] + k;
+        uint32_t rev = 0;
+        for (int b = 0; b < len; ++b) rev |= ((code >> b) & 1u) << (len - 1 - b);
+        const uint16_t entry = static_cast<uint16_t>((h->symbols[h->offset[len] + k] << 4) | len);
+        for (uint32_t i = rev; i < (1u << kFastBits); i += 1u << len) h->fast[i] = entry;
+      }
   }
   static Huffman fixed(bool literals) {
     uint8_t len[288];
@@ -303,10 +329,22 @@ class InflateCheck {
     uint16_t next[16];
     std::memcpy(next, h.offset, sizeof next);
     for (int i = 0; i < n; ++i) h.symbols[next[len[i]]++] = static_cast<uint16_t>(i);
+    fill_fast(&h);
     return h;
   }
-  // Reads one symbol: the code's bits come most significant first.
+  // Reads one symbol: from the table when the code is short and the bits are there, else bit by
+  // bit (the code's bits come most significant first).
   int decode(const Huffman& h) {
+    while (have_ < kFastBits && more()) {
+      buf_ |= byte() << have_;
+      have_ += 8;
+    }
+    const uint32_t e = h.fast[buf_ & ((1u << kFastBits) - 1)];
+    if (e != 0 && static_cast<int>(e & 15) <= have_) {
+      buf_ >>= e & 15;
+      have_ -= static_cast<int>(e & 15);
+      return static_cast<int>(e >> 4);
+    }
     uint32_t code = 0;
     for (int len = 1; len <= 15; ++len) {
       code = (code << 1) | bits(1);
@@ -316,28 +354,65 @@ class InflateCheck {
     fail("the image data has an invalid Huffman code");
   }
 
+  // One byte of output: a literal or a stored byte.
   void put(uint8_t v) {
     if (out_ == expected_) fail("the image data inflates to more than the size in IHDR");
-    if (row_left_ == 0) {
-      if (v > 4) fail("the image data has an invalid filter type " + std::to_string(v) + " at row " +
-                      std::to_string(out_ / stride_));
-      row_left_ = stride_;
-    }
-    --row_left_;
     window_[static_cast<size_t>(out_) & (kWindow - 1)] = v;
-    ++out_;
-    a_ += v;
-    if (a_ >= kAdlerMod) a_ -= kAdlerMod;
-    b_ += a_;
-    if (b_ >= kAdlerMod) b_ -= kAdlerMod;
+    account(1);
+  }
+  // `length` bytes from `distance` back (they may overlap the bytes being written).
+  void copy(uint32_t distance, uint32_t length) {
+    if (distance > out_ || distance > max_distance_) fail("the image data refers back before its start");
+    if (length > expected_ - out_) fail("the image data inflates to more than the size in IHDR");
+    uint8_t* w = window_.data();
+    const size_t to = static_cast<size_t>(out_), from = static_cast<size_t>(out_ - distance);
+    for (size_t i = 0; i < length; ++i) w[(to + i) & (kWindow - 1)] = w[(from + i) & (kWindow - 1)];
+    account(length);
+  }
+  // Takes the `n` bytes just written to the window into the output: each row's filter type, the
+  // Adler-32 sums (reduced every kAdlerRun bytes, the most that cannot overflow 32 bits).
+  void account(uint32_t n) {
+    uint64_t at = out_;
+    while (n > 0) {
+      if (row_left_ == 0) {
+        const uint32_t filter = window_[static_cast<size_t>(at) & (kWindow - 1)];
+        if (filter > 4)
+          fail("the image data has an invalid filter type " + std::to_string(filter) + " at row " +
+               std::to_string(at / stride_));
+        row_left_ = stride_;
+      }
+      // A run within one row and one Adler-32 reduction period: no checks inside.
+      const uint32_t run = static_cast<uint32_t>(
+          std::min<uint64_t>({n, row_left_, static_cast<uint64_t>(kAdlerRun - pending_)}));
+      // Locals: the sums would otherwise be stored on every byte (uint8_t may alias them).
+      const uint8_t* w = window_.data();
+      uint32_t a = a_, b = b_;
+      for (uint32_t i = 0; i < run; ++i) {
+        a += w[static_cast<size_t>(at + i) & (kWindow - 1)];
+        b += a;
+      }
+      a_ = a;
+      b_ = b;
+      at += run;
+      n -= run;
+      row_left_ -= run;
+      pending_ += run;
+      if (pending_ == kAdlerRun) reduce();
+    }
+    out_ = at;
+  }
+  void reduce() {
+    a_ %= kAdlerMod;
+    b_ %= kAdlerMod;
+    pending_ = 0;
   }
 
   void stored() {
     align();  // a stored block's length starts at the next byte boundary
-    const uint32_t len = byte() | (byte() << 8);
-    const uint32_t nlen = byte() | (byte() << 8);
+    const uint32_t len = bits(16);
+    const uint32_t nlen = bits(16);
     if ((len ^ nlen) != 0xFFFF) fail("the image data has a stored block with a bad length");
-    for (uint32_t i = 0; i < len; ++i) put(static_cast<uint8_t>(byte()));
+    for (uint32_t i = 0; i < len; ++i) put(static_cast<uint8_t>(bits(8)));
   }
 
   void dynamic(Huffman* lit, Huffman* dist) {
@@ -402,9 +477,7 @@ class InflateCheck {
       const int d = decode(dist);
       if (d >= 30) fail("the image data has an invalid distance code");
       const uint32_t distance = kDistBase[static_cast<size_t>(d)] + bits(dist_extra(d));
-      if (distance > out_ || distance > max_distance_) fail("the image data refers back before its start");
-      for (uint32_t i = 0; i < length; ++i)
-        put(window_[static_cast<size_t>(out_ - distance) & (kWindow - 1)]);
+      copy(distance, length);
     }
   }
   static int len_extra(int l) { return l < 8 || l == 28 ? 0 : l / 4 - 1; }
@@ -417,7 +490,7 @@ class InflateCheck {
   int have_ = 0;
   uint64_t expected_, stride_, out_ = 0, row_left_ = 0;
   uint32_t max_distance_ = 0;
-  uint32_t a_ = 1, b_ = 0;
+  uint32_t a_ = 1, b_ = 0, pending_ = 0;
   const std::string& path_;
   std::vector<uint8_t> window_;
 };

@@ -28,6 +28,7 @@
 
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include "graph/calibration.h"
 #include "kernels/core/error.h"
@@ -564,6 +565,30 @@ TEST_F(SceneTest, PngOfEveryDeflateBlockTypeAccepted) {
     const auto [ihdr, idat] = png_parts(encode(img, ".png", p));
     write("cameras/CAM_F0.png", make_png(ihdr, idat, 37));
     EXPECT_EQ(load().images.at("CAM_F0").pixels, want);
+  }
+}
+
+TEST_F(SceneTest, PngsOfManySizesLevelsAndStrategiesAcceptedWithTheirPixels) {
+  // The inflate check must accept every valid stream: sizes where the last code ends anywhere in
+  // a byte, stored, fixed and dynamic blocks, every channel count.
+  const int strategies[] = {cv::IMWRITE_PNG_STRATEGY_DEFAULT, cv::IMWRITE_PNG_STRATEGY_FILTERED,
+                            cv::IMWRITE_PNG_STRATEGY_HUFFMAN_ONLY, cv::IMWRITE_PNG_STRATEGY_RLE,
+                            cv::IMWRITE_PNG_STRATEGY_FIXED};
+  const int types[] = {CV_8UC1, CV_8UC3, CV_8UC4};
+  std::mt19937 rng(7);
+  for (int it = 0; it < 120; ++it) {
+    const int w = 1 + static_cast<int>(rng() % 70), h = 1 + static_cast<int>(rng() % 30);
+    cv::Mat img = test_image(types[it % 3], w, h);
+    if (it % 4 == 0) img.setTo(cv::Scalar::all(static_cast<double>(rng() % 256)));  // long matches
+    const std::vector<int> p = {cv::IMWRITE_PNG_COMPRESSION, static_cast<int>(rng() % 10), cv::IMWRITE_PNG_STRATEGY,
+                                strategies[rng() % 5]};
+    SCOPED_TRACE(std::to_string(w) + " x " + std::to_string(h) + " type " + std::to_string(types[it % 3]) +
+                 " level " + std::to_string(p[1]) + " strategy " + std::to_string(p[3]));
+    write("cameras/x.png", encode(img, ".png", p));
+    const SceneImage got = read_scene_image(dir_ + "/cameras/x.png", SceneImageKind::camera, w, h);
+    cv::Mat rgb;
+    cv::cvtColor(img, rgb, img.channels() == 1 ? cv::COLOR_GRAY2RGB : img.channels() == 3 ? cv::COLOR_BGR2RGB : cv::COLOR_BGRA2RGB);
+    ASSERT_EQ(got.pixels, std::vector<uint8_t>(rgb.data, rgb.data + rgb.total() * 3));
   }
 }
 
