@@ -569,6 +569,252 @@ ImageHeader check_jpeg(const std::string& bytes, const std::string& path) {
   }
 }
 
+// The entropy-coded data of a JPEG whose markers check_jpeg accepted (ITU-T T.81 Annex F, Huffman
+// sequential): every scan decodes, block by block, with the file's Huffman tables to exactly the
+// MCUs the frame size and sampling give, restart markers where the restart interval puts them and
+// nothing left before the next marker. Only the code structure is followed, no coefficient is
+// kept. libjpeg decodes damaged data with a warning on stderr (bad code, data ending early,
+// extraneous bytes, a missing restart marker); here it is refused instead.
+class JpegScanCheck {
+ public:
+  JpegScanCheck(const std::string& bytes, const std::string& path)
+      : d_(reinterpret_cast<const uint8_t*>(bytes.data())), size_(bytes.size()), path_(path) {}
+
+  void run() {
+    size_t pos = 2;
+    for (;;) {
+      while (pos + 1 < size_ && d_[pos] == 0xFF && d_[pos + 1] == 0xFF) ++pos;  // fill bytes
+      if (pos + 1 >= size_ || d_[pos] != 0xFF) fail("the marker structure changed");  // checked before
+      const uint8_t m = d_[pos + 1];
+      pos += 2;
+      if (m == 0xD9) break;
+      if (m == 0x01) continue;
+      if (pos + 2 > size_) fail("the marker structure changed");
+      const size_t len = be16(d_ + pos);
+      if (len < 2 || pos + len > size_) fail("the marker structure changed");
+      const uint8_t* seg = d_ + pos + 2;
+      const size_t body = len - 2;
+      pos += len;
+      if (m == 0xC0 || m == 0xC1) frame(seg, body);
+      else if (m == 0xC4) tables(seg, body);
+      else if (m == 0xDD) {
+        if (body != 2) fail("the restart interval segment has an invalid length");
+        restart_interval_ = be16(seg);
+      } else if (m == 0xE0 && body >= 7 && std::memcmp(seg, "JFIF\0", 5) == 0 && seg[5] != 1) {
+        fail("JFIF version " + std::to_string(seg[5]) + "." + std::to_string(seg[6]) + " (only 1.x is known)");
+      } else if (m == 0xEE && body >= 12 && std::memcmp(seg, "Adobe", 5) == 0) {
+        adobe_transform_ = seg[11];
+      } else if (m == 0xDA) {
+        // libjpeg warns about a colour transform it does not know and assumes YCbCr.
+        if (comps_.size() == 3 && adobe_transform_ > 1)
+          fail("unknown Adobe colour transform " + std::to_string(adobe_transform_));
+        pos = scan(seg, body, pos);
+      }
+    }
+    for (size_t c = 0; c < comps_.size(); ++c)
+      if (!comps_[c].scanned) fail("colour component " + std::to_string(comps_[c].id) + " has no scan");
+  }
+
+ private:
+  struct Table {
+    bool defined = false;
+    uint8_t count[17] = {};
+    uint16_t first[17] = {};
+    uint16_t offset[17] = {};
+    uint8_t symbols[256] = {};
+  };
+  struct Component {
+    int id = 0, h = 1, v = 1;
+    bool scanned = false;
+  };
+
+  [[noreturn]] void fail(const std::string& msg) const { throw Error(path_ + ": " + msg); }
+
+  void frame(const uint8_t* seg, size_t body) {
+    height_ = be16(seg + 1);
+    width_ = be16(seg + 3);
+    const int n = seg[5];
+    if (n < 1 || n > 4 || body != 6 + 3 * static_cast<size_t>(n)) fail("the frame header has an invalid length");
+    for (int i = 0; i < n; ++i) {
+      Component c;
+      c.id = seg[6 + 3 * i];
+      c.h = seg[7 + 3 * i] >> 4;
+      c.v = seg[7 + 3 * i] & 15;
+      if (c.h < 1 || c.h > 4 || c.v < 1 || c.v > 4) fail("invalid sampling factors in the frame header");
+      for (const Component& o : comps_)
+        if (o.id == c.id) fail("two colour components with the id " + std::to_string(c.id));
+      hmax_ = std::max(hmax_, c.h);
+      vmax_ = std::max(vmax_, c.v);
+      comps_.push_back(c);
+    }
+  }
+
+  // DHT: one or more tables; their codes are canonical (Annex C), and as libjpeg requires no code
+  // may be all ones nor the lengths over-subscribe the code space.
+  void tables(const uint8_t* seg, size_t body) {
+    size_t at = 0;
+    while (at < body) {
+      if (body - at < 17) fail("a Huffman table segment is too short");
+      const int cls = seg[at] >> 4, id = seg[at] & 15;
+      if (cls > 1 || id > 3) fail("a Huffman table with an invalid class or id");
+      Table t;
+      t.defined = true;
+      size_t total = 0;
+      for (int len = 1; len <= 16; ++len) total += (t.count[len] = seg[at + static_cast<size_t>(len)]);
+      if (total > 256 || body - at - 17 < total) fail("a Huffman table has an invalid length");
+      uint32_t code = 0;
+      uint16_t offset = 0;
+      for (int len = 1; len <= 16; ++len) {
+        t.first[len] = static_cast<uint16_t>(code);
+        t.offset[len] = offset;
+        code += t.count[len];
+        offset = static_cast<uint16_t>(offset + t.count[len]);
+        if (t.count[len] && code >= (1u << len)) fail("a Huffman table over-subscribes its codes");
+        code <<= 1;
+      }
+      std::memcpy(t.symbols, seg + at + 17, total);
+      if (cls == 0)
+        for (size_t i = 0; i < total; ++i)
+          if (t.symbols[i] > 15) fail("a DC Huffman table has an invalid symbol");
+      (cls == 0 ? dc_ : ac_)[id] = t;
+      at += 17 + total;
+    }
+  }
+
+  // The bits of the entropy-coded data, most significant first; FF00 is a data byte FF, any other
+  // marker ends the data.
+  int bit() {
+    if (have_ == 0) {
+      if (pos_ >= size_) fail("truncated: the image data ends early");
+      uint8_t b = d_[pos_];
+      if (b == 0xFF) {
+        if (pos_ + 1 >= size_ || d_[pos_ + 1] != 0x00) fail("the image data of a scan ends before its last block");
+        ++pos_;
+      }
+      ++pos_;
+      byte_ = b;
+      have_ = 8;
+    }
+    --have_;
+    return (byte_ >> have_) & 1;
+  }
+  void skip_bits(int n) {
+    for (int i = 0; i < n; ++i) bit();
+  }
+  int decode(const Table& t) {
+    uint32_t code = 0;
+    for (int len = 1; len <= 16; ++len) {
+      code = (code << 1) | static_cast<uint32_t>(bit());
+      const uint32_t i = code - t.first[len];
+      if (i < t.count[len]) return t.symbols[t.offset[len] + i];
+    }
+    fail("the image data has an invalid Huffman code");
+  }
+  void block(const Table& dc, const Table& ac) {
+    skip_bits(decode(dc));
+    for (int k = 1; k < 64;) {
+      const int rs = decode(ac), r = rs >> 4, s = rs & 15;
+      if (s == 0) {
+        if (r != 15) return;  // end of block
+        k += 16;
+        if (k > 64) fail("the image data runs past the end of a block");
+        continue;
+      }
+      k += r;
+      if (k > 63) fail("the image data runs past the end of a block");
+      skip_bits(s);
+      ++k;
+    }
+  }
+  // After an interval or the scan: what is left of the current byte is padding; the next bytes
+  // must be a marker (after fill bytes), RSTn when `rst` >= 0.
+  size_t end_of_data(int rst) {
+    have_ = 0;
+    size_t p = pos_;
+    while (p + 1 < size_ && d_[p] == 0xFF && d_[p + 1] == 0xFF) ++p;
+    if (p + 1 >= size_ || d_[p] != 0xFF || d_[p + 1] == 0x00)
+      fail("extraneous bytes in the image data after " + std::string(rst >= 0 ? "a restart interval" : "the last block of a scan"));
+    if (rst >= 0) {
+      if (d_[p + 1] != 0xD0 + rst) fail("a restart marker is missing or out of order in the image data");
+      p += 2;
+    } else if (d_[p + 1] >= 0xD0 && d_[p + 1] <= 0xD7) {
+      fail("a restart marker after the last block of a scan");
+    }
+    pos_ = p;
+    return p;
+  }
+
+  size_t scan(const uint8_t* seg, size_t body, size_t data) {
+    if (comps_.empty()) fail("a scan before the frame header");
+    if (body < 1) fail("the scan header is too short");
+    const int ns = seg[0];
+    if (ns < 1 || ns > 4 || body != 4 + 2 * static_cast<size_t>(ns)) fail("the scan header has an invalid length");
+    std::vector<int> in_scan;
+    for (int i = 0; i < ns; ++i) {
+      const int id = seg[1 + 2 * i], dc = seg[2 + 2 * i] >> 4, ac = seg[2 + 2 * i] & 15;
+      int c = -1;
+      for (size_t j = 0; j < comps_.size(); ++j)
+        if (comps_[j].id == id) c = static_cast<int>(j);
+      if (c < 0) fail("a scan names colour component " + std::to_string(id) + ", which the frame lacks");
+      if (comps_[static_cast<size_t>(c)].scanned) fail("colour component " + std::to_string(id) + " is in two scans");
+      if (dc > 3 || ac > 3 || !dc_[dc].defined || !ac_[ac].defined)
+        fail("a scan uses a Huffman table the file does not define");
+      comps_[static_cast<size_t>(c)].scanned = true;
+      in_scan.push_back(c);
+      dc_of_[c] = dc;
+      ac_of_[c] = ac;
+    }
+    const uint8_t* p = seg + 1 + 2 * ns;
+    if (p[0] != 0 || p[1] != 63 || p[2] != 0) fail("invalid spectral selection in a sequential scan");
+    // The MCUs: one block each in a scan of one component (of that component's own size), else
+    // h x v blocks of every component in each MCU of 8 hmax x 8 vmax pixels.
+    uint64_t mcus = 0;
+    int blocks_per_mcu = 0;
+    if (ns == 1) {
+      const Component& c = comps_[static_cast<size_t>(in_scan[0])];
+      const uint64_t hm = static_cast<uint64_t>(hmax_), vm = static_cast<uint64_t>(vmax_);
+      const uint64_t cw = (width_ * static_cast<uint64_t>(c.h) + hm - 1) / hm;
+      const uint64_t ch = (height_ * static_cast<uint64_t>(c.v) + vm - 1) / vm;
+      mcus = ((cw + 7) / 8) * ((ch + 7) / 8);
+      blocks_per_mcu = 1;
+    } else {
+      const uint64_t mw = 8 * static_cast<uint64_t>(hmax_), mh = 8 * static_cast<uint64_t>(vmax_);
+      mcus = ((width_ + mw - 1) / mw) * ((height_ + mh - 1) / mh);
+      for (int c : in_scan) blocks_per_mcu += comps_[static_cast<size_t>(c)].h * comps_[static_cast<size_t>(c)].v;
+      if (blocks_per_mcu > 10) fail("more than 10 blocks in an MCU");
+    }
+    pos_ = data;
+    have_ = 0;
+    int rst = 0;
+    for (uint64_t m = 0; m < mcus; ++m) {
+      if (restart_interval_ && m > 0 && m % restart_interval_ == 0) {
+        end_of_data(rst);
+        rst = (rst + 1) & 7;
+      }
+      if (ns == 1) {
+        block(dc_[dc_of_[in_scan[0]]], ac_[ac_of_[in_scan[0]]]);
+      } else {
+        for (int c : in_scan)
+          for (int b = 0; b < comps_[static_cast<size_t>(c)].h * comps_[static_cast<size_t>(c)].v; ++b)
+            block(dc_[dc_of_[c]], ac_[ac_of_[c]]);
+      }
+    }
+    return end_of_data(-1);
+  }
+
+  const uint8_t* d_;
+  size_t size_;
+  const std::string& path_;
+  Table dc_[4], ac_[4];
+  std::vector<Component> comps_;
+  int dc_of_[4] = {}, ac_of_[4] = {};
+  uint64_t width_ = 0, height_ = 0, restart_interval_ = 0;
+  int hmax_ = 1, vmax_ = 1, adobe_transform_ = -1;
+  size_t pos_ = 0;
+  int have_ = 0;
+  uint8_t byte_ = 0;
+};
+
 // The extension in lower case with its dot ("" when none).
 std::string lower_extension(const std::string& path) {
   const size_t slash = path.find_last_of('/');
@@ -689,6 +935,7 @@ SceneImage read_scene_image(const std::string& path, SceneImageKind kind, int64_
       critical.append(bytes, bytes.size() - 12, 12);  // IEND, always last
     }
   }
+  if (!png) JpegScanCheck(bytes, path).run();
   const std::string& encoded = critical.empty() ? bytes : critical;
   cv::Mat m;
   try {

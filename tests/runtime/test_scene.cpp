@@ -641,6 +641,55 @@ TEST_F(SceneTest, TruncatedJpegRefused) {
   }
 }
 
+// Where the entropy-coded data of a JPEG's (first) scan starts.
+size_t jpeg_scan_data(const std::string& jpg) {
+  const size_t sos = jpg.find("\xFF\xDA");
+  return sos + 2 + ((static_cast<size_t>(static_cast<uint8_t>(jpg[sos + 2])) << 8) | static_cast<uint8_t>(jpg[sos + 3]));
+}
+
+TEST_F(SceneTest, JpegsOfManySizesQualitiesAndOptionsAcceptedWithTheirPixels) {
+  // The scan check must accept every valid file: edge MCUs, 4:2:0 colour and greyscale,
+  // optimised Huffman tables, restart intervals.
+  std::mt19937 rng(11);
+  for (int it = 0; it < 120; ++it) {
+    const int w = 1 + static_cast<int>(rng() % 70), h = 1 + static_cast<int>(rng() % 40);
+    cv::Mat img = test_image(it % 3 == 0 ? CV_8UC1 : CV_8UC3, w, h);
+    if (it % 5 == 0) img.setTo(cv::Scalar::all(static_cast<double>(rng() % 256)));
+    const std::vector<int> p = {cv::IMWRITE_JPEG_QUALITY, 5 + static_cast<int>(rng() % 96), cv::IMWRITE_JPEG_OPTIMIZE,
+                                static_cast<int>(rng() % 2), cv::IMWRITE_JPEG_RST_INTERVAL, static_cast<int>(rng() % 4)};
+    SCOPED_TRACE(std::to_string(w) + " x " + std::to_string(h) + " channels " + std::to_string(img.channels()) +
+                 " quality " + std::to_string(p[1]) + " optimize " + std::to_string(p[3]) + " restart " +
+                 std::to_string(p[5]));
+    const std::string jpg = encode(img, ".jpg", p);
+    write("cameras/x.jpg", jpg);
+    const SceneImage got = read_scene_image(dir_ + "/cameras/x.jpg", SceneImageKind::camera, w, h);
+    cv::Mat bgr = cv::imdecode(std::vector<uint8_t>(jpg.begin(), jpg.end()), cv::IMREAD_COLOR), rgb;
+    cv::cvtColor(bgr, rgb, cv::COLOR_BGR2RGB);
+    ASSERT_EQ(got.pixels, std::vector<uint8_t>(rgb.data, rgb.data + rgb.total() * 3));
+  }
+}
+
+TEST_F(SceneTest, JpegDamagedImageDataRefused) {
+  // libjpeg decodes these with a warning on stderr; the scan check refuses them.
+  std::filesystem::remove(dir_ + "/cameras/CAM_F0.png");
+  const std::string jpg = encode(test_image(), ".jpg");
+  const size_t data = jpeg_scan_data(jpg);
+  write("cameras/CAM_F0.jpg", jpg.substr(0, jpg.size() - 2) + "\x12\x34\xFF\xD9");
+  EXPECT_ERROR_HAS(load(), "CAM_F0.jpg: extraneous bytes in the image data after the last block of a scan");
+  write("cameras/CAM_F0.jpg", jpg.substr(0, data + 20) + jpg.substr(data + 120));
+  EXPECT_ERROR_HAS(load(), "CAM_F0.jpg: ", "image data");
+}
+
+TEST_F(SceneTest, JpegRestartMarkersOutOfOrderRefused) {
+  std::filesystem::remove(dir_ + "/cameras/CAM_F0.png");
+  std::string jpg = encode(test_image(), ".jpg", {cv::IMWRITE_JPEG_RST_INTERVAL, 1});
+  const size_t rst0 = jpg.find("\xFF\xD0", jpeg_scan_data(jpg));  // 2 MCUs: one restart marker
+  ASSERT_NE(rst0, std::string::npos);
+  jpg[rst0 + 1] = '\xD1';
+  write("cameras/CAM_F0.jpg", jpg);
+  EXPECT_ERROR_HAS(load(), "CAM_F0.jpg: a restart marker is missing or out of order");
+}
+
 TEST_F(SceneTest, ProgressiveJpegRefused) {
   std::filesystem::remove(dir_ + "/cameras/CAM_F0.png");
   write("cameras/CAM_F0.jpg", encode(test_image(), ".jpg", {cv::IMWRITE_JPEG_PROGRESSIVE, 1}));
@@ -712,6 +761,8 @@ TEST_F(SceneTest, MalformedImagesRefusedWithoutLibraryMessages) {
       {"cameras/CAM_F0.png", zero_png(kW, kH, 1)},
       {"cameras/CAM_F0.jpg", jpg.substr(0, jpg.size() - 2)},
       {"cameras/CAM_F0.jpg", jpg.substr(0, jpg.size() / 2)},
+      {"cameras/CAM_F0.jpg", jpg.substr(0, jpg.size() - 2) + "\x12\x34\xFF\xD9"},
+      {"cameras/CAM_F0.jpg", jpg.substr(0, jpeg_scan_data(jpg) + 20) + jpg.substr(jpeg_scan_data(jpg) + 120)},
   };
   for (const auto& [rel, bytes] : cases) {
     write(rel, bytes);
@@ -727,7 +778,7 @@ TEST_F(SceneTest, MutatedImagesNeverCrash) {
   const std::string seeds[2] = {encode(test_image(), ".png"), encode(test_image(), ".jpg")};
   const char* names[2] = {"cameras/m.png", "cameras/m.jpg"};
   int refused = 0, loaded = 0;
-  stderr_of([&] {  // libjpeg warns on stderr about corrupt entropy-coded data
+  const std::string err = stderr_of([&] {
     for (int it = 0; it < 600; ++it) {
       const int k = it % 2;
       std::string b = seeds[k];
@@ -751,6 +802,7 @@ TEST_F(SceneTest, MutatedImagesNeverCrash) {
     }
   });
   EXPECT_GT(refused, 0);
+  EXPECT_EQ(err, "") << "the decoders complained about a file the checks accepted";
   std::printf("  %d mutated files refused, %d decoded\n", refused, loaded);
 }
 
