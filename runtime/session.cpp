@@ -49,6 +49,9 @@ void Session::compile(const SessionOptions& options) {
   const int threads = options.threads > 0 ? options.threads : omp_get_num_procs();
   if (threads > 1024) throw Error("session: " + std::to_string(threads) + " threads is too many");
 
+  // A caller's rig is checked like a scene's or a file's: a degenerate camera would silently turn
+  // the drivable-area filter off (docs/SCENE_FORMAT.md "Plausible values").
+  if (options.calibration) validate_calibration(*options.calibration, "session: the calibration");
   PlanOptions po;
   po.budget_bytes = options.budget_bytes;
   po.budget_includes_weights = options.budget_includes_weights;

@@ -114,7 +114,8 @@ int cmd_inspect(const std::vector<std::string>& argv) {
               m->get_int("dvr.format_version"), m->metadata_crc32());
   std::printf("\nmetadata (%zu keys)\n", m->metadata().size());
   for (const auto& kv : m->metadata()) {
-    if (kv.first.rfind("dvr.tensor.", 0) == 0) continue;  // the per-tensor directory, shown below
+    // The per-tensor directory is shown below, the metadata checksum above.
+    if (kv.first.rfind("dvr.tensor.", 0) == 0 || kv.first == "dvr.metadata.crc32") continue;
     std::printf("  %-40s %s\n", kv.first.c_str(), meta_value_str(kv.second).c_str());
   }
   std::printf("\ntensors (%zu, %s)\n", m->tensors().size(), format_bytes(m->tensor_bytes()).c_str());

@@ -11,6 +11,7 @@
 #include <cstdlib>
 #include <cstring>
 #include <functional>
+#include <limits>
 #include <map>
 #include <string>
 #include <vector>
@@ -224,6 +225,29 @@ TEST(E2E, ACalibrationOverrideChangesTheRigAndTheImageSizes) {
   plain->run();
   const TensorRef a = s->output("bev"), b = plain->output("bev");
   EXPECT_NE(std::memcmp(a.data, b.data, a.nbytes()), 0);
+}
+
+TEST(E2E, ADegenerateCalibrationIsRefusedAtCompileNamingTheCamera) {
+  auto s = Session::load(tiny_model());
+  const Calibration good = calibration_from_model(s->model());
+  const std::vector<std::function<void(CameraCalibration&)>> edits = {
+      [](CameraCalibration& c) { std::fill(c.K, c.K + 9, 0.0f); },
+      [](CameraCalibration& c) { std::fill(c.R_c2e, c.R_c2e + 9, 0.0f); },
+      [](CameraCalibration& c) { c.K[0] = -c.K[0]; },
+      [](CameraCalibration& c) { c.t_c2e[1] = std::numeric_limits<float>::infinity(); },
+  };
+  for (size_t i = 0; i < edits.size(); ++i) {
+    Calibration cal = good;
+    edits[i](cal.cameras.front());
+    SessionOptions o;
+    o.calibration = cal;
+    try {
+      s->compile(o);
+      ADD_FAILURE() << "edit " << i << ": expected the calibration to be refused";
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find(good.cameras.front().name), std::string::npos) << e.what();
+    }
+  }
 }
 
 TEST(E2E, ACalibrationMissingACameraIsRefusedNamingIt) {
