@@ -8,7 +8,10 @@ python3 -m dvr_model convert-hf ...        convert CLIP / LLaVA / Vicuna safeten
 python3 -m dvr_model golden-vla ...        run the VLA reference on the sample scene, store outputs
 python3 -m dvr_model golden-reseal DIR...  rewrite golden files in the current model-file format
 python3 -m dvr_model bench-reference ...   time the E2E reference's forward pass on a scene
-(`python3 -m dvr_model COMMAND --help` for the options.)"""
+(`python3 -m dvr_model COMMAND --help` for the options.)
+
+A failure prints one line, `dvr_model: error: ...`, and exits with status 2; --debug (anywhere
+on the command line) shows the Python traceback instead."""
 
 import sys
 
@@ -34,4 +37,29 @@ def _main(argv):
     return main(argv)
 
 
-sys.exit(_main(sys.argv))
+def error_line(e):
+    """One line naming the problem: OSError's file and reason, otherwise the message."""
+    if isinstance(e, OSError) and e.strerror:
+        text = f"{e.filename}: {e.strerror}" if e.filename else e.strerror
+    elif isinstance(e, KeyError) and len(e.args) == 1:
+        text = str(e.args[0])
+    else:
+        text = str(e) or type(e).__name__
+    return "dvr_model: error: " + " ".join(text.split())
+
+
+def run(argv):
+    debug = "--debug" in argv[1:]
+    argv = [a for a in argv if a != "--debug"] if debug else argv
+    try:
+        return _main(argv)
+    except (KeyboardInterrupt, SystemExit):
+        raise
+    except Exception as e:  # noqa: BLE001 - every failure is reported the same way
+        if debug:
+            raise
+        print(error_line(e), file=sys.stderr)
+        return 2
+
+
+sys.exit(run(sys.argv))

@@ -16,7 +16,12 @@ queries, waypoint head) have no public weights: unless --heads supplies them the
 --seed, and diffvla_pp.vla.weights_source says so.
 """
 
+import dataclasses
+import difflib
+import hashlib
+import json
 import os
+import re
 import sys
 
 from dvr_model import export_vla, safetensors
@@ -26,16 +31,27 @@ from dvr_model.vla_weights import ArrayWeights, SeededWeights, param_specs
 # (prefix in a checkpoint, prefix in the reference), first match wins.
 NAME_RULES = (
     ("model.vision_tower.vision_tower.vision_model.", "vision_model."),  # LLaVA (original)
+    ("model.vision_tower.vision_model.", "vision_model."),               # llava-hf, newer
     ("vision_tower.vision_model.", "vision_model."),                     # llava-hf
     ("model.mm_projector.0.", "multi_modal_projector.linear_1."),        # LLaVA (original)
     ("model.mm_projector.2.", "multi_modal_projector.linear_2."),
     ("mm_projector.0.", "multi_modal_projector.linear_1."),
     ("mm_projector.2.", "multi_modal_projector.linear_2."),
+    ("model.multi_modal_projector.", "multi_modal_projector."),          # llava-hf, newer
+    ("model.language_model.", "model."),                                 # llava-hf, newer
     ("language_model.model.", "model."),                                 # llava-hf
     ("", ""),
 )
+# Checkpoint tensors the branch has no use for; anything else left over is listed as unused.
+IGNORED = re.compile(r"^(text_model\.|text_projection\.|visual_projection\.|logit_scale$|"
+                     r"(language_model\.)?lm_head\.|.*rotary_emb\.inv_freq$|.*position_ids$)")
 OWN_PARTS = ("driving_adapter.", "action_queries", "waypoint_head.")
+PROJECTOR = "multi_modal_projector."
 SOURCE_ORDER = ("clip", "llm", "llava", "heads")
+
+
+class ConvertError(ValueError):
+    """A checkpoint the converter refuses; the message says which input and why."""
 
 
 def reference_name(name):
@@ -54,29 +70,245 @@ def needed_names(cfg):
             if not p.name.startswith(skip) and not p.name.startswith("vision_model.post_layernorm")]
 
 
-def collect(cfg, inputs, seed, say):
-    """inputs: source kind -> path. Returns (ArrayWeights, open files, description)."""
+# ----------------------------------------------------------------------------------------------
+# config.json
+
+# Hugging Face's defaults for the fields checked, used where a config.json leaves one out (as
+# transformers itself would).
+CLIP_VISION_DEFAULTS = dict(hidden_size=768, intermediate_size=3072, num_hidden_layers=12,
+                            num_attention_heads=12, image_size=224, patch_size=32,
+                            hidden_act="quick_gelu", layer_norm_eps=1e-5)
+LLAMA_DEFAULTS = dict(vocab_size=32000, hidden_size=4096, intermediate_size=11008,
+                      num_hidden_layers=32, num_attention_heads=32, num_key_value_heads=None,
+                      hidden_act="silu", max_position_embeddings=2048, rms_norm_eps=1e-6,
+                      rope_theta=10000.0, rope_scaling=None)
+# The ranges graph/builders/vla.cpp accepts for the values the file takes from a checkpoint.
+EPS_RANGE, THETA_RANGE, POSITIONS_RANGE = (1e-12, 0.1), (2.0, 1e8), (1, 1 << 20)
+
+
+def config_folder(path):
+    return path if os.path.isdir(path) else os.path.dirname(os.path.abspath(path))
+
+
+def read_config(path):
+    """(config.json path, its object) of the folder holding an input, or (None, None)."""
+    where = os.path.join(config_folder(path), "config.json")
+    if not os.path.isfile(where):
+        return None, None
+    try:
+        with open(where, encoding="utf-8") as f:
+            c = json.load(f)
+    except (UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise ConvertError(f"{where}: not JSON: {e}") from None
+    if not isinstance(c, dict):
+        raise ConvertError(f"{where}: not a JSON object")
+    return where, c
+
+
+class _Checker:
+    """Compares one config (section) with what --config needs; raises on the first mismatch."""
+
+    def __init__(self, where, section, values, defaults, cfg_name):
+        self.where, self.section, self.cfg_name = where, section, cfg_name
+        self.values = dict(defaults)
+        self.values.update(values)
+
+    def field(self, key):
+        return self.section + key
+
+    def get(self, key):
+        return self.values.get(key)
+
+    def expect(self, key, want, why=None):
+        got = self.get(key)
+        if got != want:
+            raise ConvertError(f"{self.where}: {self.field(key)} is {json.dumps(got)}, the "
+                               f"{self.cfg_name} config needs {json.dumps(want)}"
+                               + (f" ({why})" if why else ""))
+
+    def number(self, key, lo, hi, integer=False):
+        got = self.get(key)
+        ok = isinstance(got, int) if integer else isinstance(got, (int, float))
+        if isinstance(got, bool) or not ok or not lo <= got <= hi:
+            raise ConvertError(f"{self.where}: {self.field(key)} is {json.dumps(got)}, the "
+                               f"runtime accepts {'an integer' if integer else 'a number'} in "
+                               f"[{lo:g}, {hi:g}]")
+        return got
+
+
+def check_vision(where, section, values, cfg, found):
+    c = _Checker(where, section, values, CLIP_VISION_DEFAULTS, cfg.name)
+    c.expect("hidden_size", cfg.vision_dim)
+    c.expect("intermediate_size", cfg.vision_mlp_dim)
+    c.expect("num_hidden_layers", cfg.vision_tower_layers)
+    c.expect("num_attention_heads", cfg.vision_heads)
+    c.expect("image_size", cfg.input_size)
+    c.expect("patch_size", cfg.patch_size)
+    c.expect("hidden_act", "quick_gelu", "the runtime's CLIP MLP is x * sigmoid(1.702 x)")
+    found["vision_norm_eps"] = float(c.number("layer_norm_eps", *EPS_RANGE))
+
+
+def check_llama(where, section, values, cfg, found):
+    c = _Checker(where, section, values, LLAMA_DEFAULTS, cfg.name)
+    c.expect("hidden_size", cfg.llm_dim)
+    c.expect("intermediate_size", cfg.llm_ffn_dim)
+    c.expect("num_hidden_layers", cfg.llm_layers)
+    c.expect("num_attention_heads", cfg.llm_heads)
+    if c.get("num_key_value_heads") is None:  # LLaMA's default: one KV head per query head
+        c.values["num_key_value_heads"] = c.get("num_attention_heads")
+    c.expect("num_key_value_heads", cfg.llm_kv_heads)
+    c.expect("vocab_size", cfg.vocab_size)
+    c.expect("hidden_act", "silu", "the runtime's LLM FFN is silu(gate) * up")
+    scaling = c.get("rope_scaling")
+    kind = scaling.get("rope_type", scaling.get("type")) if isinstance(scaling, dict) else None
+    if scaling is not None and kind != "default":
+        raise ConvertError(f"{where}: {c.field('rope_scaling')} is {json.dumps(scaling)}; the "
+                           "runtime implements plain RoPE only (rope_scaling null)")
+    found["rms_norm_eps"] = float(c.number("rms_norm_eps", *EPS_RANGE))
+    found["rope_theta"] = float(c.number("rope_theta", *THETA_RANGE))
+    found["llm_max_positions"] = int(c.number("max_position_embeddings", *POSITIONS_RANGE,
+                                              integer=True))
+
+
+def check_llava(where, values, cfg, found):
+    """llava-hf (LlavaForConditionalGeneration: vision_config, text_config) or the original
+    LLaVA (LlavaLlamaForCausalLM: LLaMA fields plus mm_*)."""
+    def expect(key, want, why):
+        got = values.get(key, want)
+        if got != want:
+            raise ConvertError(f"{where}: {key} is {json.dumps(got)}, the runtime needs "
+                               f"{json.dumps(want)} ({why})")
+    layer_why = "the visual features are the second-to-last CLIP block's output"
+    if "text_config" in values or "vision_config" in values or values.get("model_type") == "llava":
+        check_vision(where, "vision_config.", values.get("vision_config") or {}, cfg, found)
+        check_llama(where, "text_config.", values.get("text_config") or {}, cfg, found)
+        expect("vision_feature_layer", -2, layer_why)
+        expect("vision_feature_select_strategy", "default", "the class token is dropped")
+        expect("projector_hidden_act", "gelu", "the projector is linear, gelu, linear")
+    else:
+        check_llama(where, "", values, cfg, found)
+        expect("mm_vision_select_layer", -2, layer_why)
+        expect("mm_vision_select_feature", "patch", "the class token is dropped")
+        expect("mm_projector_type", "mlp2x_gelu", "the projector is linear, gelu, linear")
+        expect("mm_hidden_size", cfg.vision_dim, "the projector's input is the CLIP width")
+
+
+def check_configs(cfg, inputs):
+    """Reads each input's config.json and checks it against cfg. Returns (cfg with the
+    checkpoints' eps / theta / positions, {kind: config.json path or None})."""
+    found, configs = {}, {}
+    for kind in SOURCE_ORDER:
+        path = inputs.get(kind)
+        if not path or kind == "heads":
+            continue
+        where, c = read_config(path)
+        configs[kind] = where
+        if c is None:
+            continue
+        if kind == "clip":
+            vision = c.get("vision_config") if isinstance(c.get("vision_config"), dict) else c
+            check_vision(where, "vision_config." if vision is not c else "", vision, cfg, found)
+        elif kind == "llm":
+            text = c.get("text_config") if isinstance(c.get("text_config"), dict) else c
+            check_llama(where, "text_config." if text is not c else "", text, cfg, found)
+        else:
+            check_llava(where, c, cfg, found)
+    return dataclasses.replace(cfg, **found), configs
+
+
+# ----------------------------------------------------------------------------------------------
+# Provenance
+
+
+def sha256_file(path):
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 22), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def revision_of(folder, config):
+    """The Hugging Face commit a folder was downloaded at, when it says: a hub cache snapshot
+    folder is named by it; `huggingface-cli download --local-dir` leaves it as the first line of
+    .cache/huggingface/download/<file>.metadata; some config.json files carry _commit_hash."""
+    base = os.path.basename(os.path.normpath(folder))
+    if re.fullmatch(r"[0-9a-f]{40}", base):
+        return base
+    meta = os.path.join(folder, ".cache", "huggingface", "download")
+    if os.path.isdir(meta):
+        for n in sorted(os.listdir(meta)):
+            if n.endswith(".metadata"):
+                with open(os.path.join(meta, n), encoding="utf-8", errors="replace") as f:
+                    first = f.readline().strip()
+                if re.fullmatch(r"[0-9a-f]{40}", first):
+                    return first
+    if config and isinstance(config.get("_commit_hash"), str):
+        return config["_commit_hash"]
+    return None
+
+
+def input_files(path, opened):
+    """Every file an input was read from: index json, shards, config.json."""
+    files = [f.path for f in opened]
+    if os.path.isdir(path):
+        files += [os.path.join(path, n) for n in sorted(os.listdir(path))
+                  if n.endswith(safetensors.INDEX_SUFFIX)]
+    elif path.endswith(".json"):
+        files.append(path)
+    return sorted(set(os.path.abspath(f) for f in files))
+
+
+# ----------------------------------------------------------------------------------------------
+
+
+def collect(cfg, inputs, seed, say, configs=None):
+    """inputs: source kind -> path. Returns (ArrayWeights, open files, description, provenance
+    {kind: (files, revision)})."""
     wanted = set(p.name for p in param_specs(cfg))
-    arrays, origin, files = {}, {}, []
+    arrays, origin, files, provenance, unused_all = {}, {}, [], {}, []
+    configs = configs or {}
     for kind in SOURCE_ORDER:
         path = inputs.get(kind)
         if not path:
             continue
         tensors, opened = safetensors.open_checkpoint(path)
         files += opened
-        used = 0
+        used, unused = 0, []
         for name, a in tensors.items():
             ref = reference_name(name)
             if ref in wanted:
                 arrays[ref], origin[ref] = a, kind
                 used += 1
+            elif not IGNORED.match(name):
+                unused.append(name)
         say(f"{kind}: {path}: {len(tensors)} tensors, {used} used")
+        if unused:
+            say(f"{kind}: {len(unused)} tensors not used: " + ", ".join(unused[:8])
+                + (", ..." if len(unused) > 8 else ""))
+        unused_all += unused
+        listed = input_files(path, opened)
+        if configs.get(kind):
+            listed.append(configs[kind])
+        _, c = read_config(path) if configs.get(kind) else (None, None)
+        provenance[kind] = (listed, revision_of(config_folder(path), c))
     needed = needed_names(cfg)
     missing = [n for n in needed if n not in arrays and not n.startswith(OWN_PARTS)]
+    if missing and all(n.startswith(PROJECTOR) for n in missing) and not inputs.get("llava"):
+        raise ConvertError(
+            "CLIP and the LLM alone have no projector (multi_modal_projector.*): pass --llava "
+            "with a LLaVA-1.5 checkpoint; it maps CLIP features into the LLM's embedding space, "
+            "and a seeded one would feed the LLM visual tokens unrelated to the image")
     if missing:
         shown = ", ".join(missing[:6]) + (f", ... ({len(missing)} in all)" if len(missing) > 6
                                           else "")
-        raise ValueError(f"the checkpoints lack weights the {cfg.name} VLA needs: {shown}")
+        hint = ""
+        close = difflib.get_close_matches(missing[0], [reference_name(n) for n in unused_all],
+                                          n=1, cutoff=0.8)
+        if close:
+            raw = next(n for n in unused_all if reference_name(n) == close[0])
+            hint = f" (a checkpoint has '{raw}': misspelt or renamed?)"
+        raise ConvertError(f"the checkpoints lack weights the {cfg.name} VLA needs: {shown}{hint}")
     seeded = [n for n in needed if n not in arrays]
     parts = sorted({origin[n] for n in needed if n in origin}, key=SOURCE_ORDER.index)
     description = "converted from " + ", ".join(
@@ -86,17 +318,47 @@ def collect(cfg, inputs, seed, say):
         description += f"; driving adapter, action queries and waypoint head seeded (seed {seed})"
         fallback = SeededWeights(cfg, seed)
         say(f"seeded (no checkpoint has them): {len(seeded)} tensors of the project's own heads")
-    return ArrayWeights(arrays, description, fallback), files, description
+    return ArrayWeights(arrays, description, fallback), files, description, provenance
+
+
+PROVENANCE_KEY = "diffvla_pp.provenance."
+
+
+def provenance_writer(provenance, tokenizer=None):
+    """Adds diffvla_pp.provenance.<kind>.files ("<name> sha256:<hex>" per input file) and
+    .revision when known; names only, as full paths say nothing about another machine."""
+    def write(w):
+        for kind in SOURCE_ORDER:
+            if kind not in provenance:
+                continue
+            listed, revision = provenance[kind]
+            w.set_string_array(f"{PROVENANCE_KEY}{kind}.files",
+                               [f"{os.path.basename(f)} sha256:{sha256_file(f)}" for f in listed])
+            if revision:
+                w.set_string(f"{PROVENANCE_KEY}{kind}.revision", revision)
+        if tokenizer:
+            w.set_string_array(PROVENANCE_KEY + "tokenizer.files",
+                               [f"{os.path.basename(tokenizer)} sha256:{sha256_file(tokenizer)}"])
+    return write
 
 
 def convert(cfg, inputs, out_path, attn_layout, ffn_layout, prompt, seed=1, branches=("vla",),
-            progress=None, vision_layout=None):
+            progress=None, vision_layout=None, tokenizer=None):
     from dvr_model.export import export_model
     say = progress or (lambda m: None)
-    src, files, _ = collect(cfg, inputs, seed, say)
+    for kind in SOURCE_ORDER:
+        if inputs.get(kind) and not os.path.exists(inputs[kind]):
+            raise ConvertError(f"--{kind} {inputs[kind]}: no such file or folder")
+    cfg, configs = check_configs(cfg, inputs)
+    for kind, where in configs.items():
+        if where is None:
+            say(f"{kind}: no config.json beside {inputs[kind]}: the {cfg.name} config's "
+                "hyper-parameters are assumed")
+    src, files, _, provenance = collect(cfg, inputs, seed, say, configs)
     try:
         return export_model(cfg.name, branches, seed, out_path, src, prompt, attn_layout,
-                            ffn_layout, say, vision_layout=vision_layout)
+                            ffn_layout, say, vision_layout=vision_layout, vla_cfg=cfg,
+                            extra_metadata=provenance_writer(provenance, tokenizer))
     finally:
         for f in files:
             f.close()
@@ -122,5 +384,5 @@ def main(args):
     say = None if a.quiet else (lambda m: print(m, file=sys.stderr, flush=True))
     convert(cfg, {k: getattr(a, k) for k in SOURCE_ORDER}, a.out, attn, ffn,
             export_vla.prompt_from_args(cfg, a), a.seed, parse_branches(a.branches), say,
-            vision_layout=export_vla.VISION_CHOICES[a.vision_weights])
+            vision_layout=export_vla.VISION_CHOICES[a.vision_weights], tokenizer=a.tokenizer)
     return 0

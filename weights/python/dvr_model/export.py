@@ -28,9 +28,12 @@ def parse_branches(text):
 
 
 def export_model(cfg_name, branches, seed, out_path, vla_source=None, prompt=None,
-                 attn_layout=None, ffn_layout=None, progress=None, vision_layout=None):
+                 attn_layout=None, ffn_layout=None, progress=None, vision_layout=None,
+                 vla_cfg=None, extra_metadata=None):
     """Writes the file. vla_source / prompt / layouts are needed when "vla" is in branches
-    (vision_layout: the CLIP encoder linears, gemm_f32_nr16 when None)."""
+    (vision_layout: the CLIP encoder linears, gemm_f32_nr16 when None). vla_cfg replaces the
+    named VLA config (the converter's, with a checkpoint's eps / theta / positions);
+    extra_metadata(writer) adds keys after the branches' own."""
     from dvr_model.reference.vla_config import vla_config
     say = progress or (lambda m: None)
     t0 = time.time()
@@ -51,7 +54,7 @@ def export_model(cfg_name, branches, seed, out_path, vla_source=None, prompt=Non
         export_vla.set_rig_metadata(w, cfg_name, seed)
     w.set_string_array("diffvla_pp.branches", list(branches))
     if "vla" in branches:
-        vcfg = vla_config(cfg_name)
+        vcfg = vla_cfg or vla_config(cfg_name)
         vision_layout = vision_layout or export_vla.VISION_CHOICES["f32"]
         export_vla.set_metadata(w, vcfg, prompt, attn_layout, ffn_layout, vla_source.description,
                                 vision_layout)
@@ -66,6 +69,8 @@ def export_model(cfg_name, branches, seed, out_path, vla_source=None, prompt=Non
                  + ("VLA weights " + vla_source.description
                     + (", E2E weights seeded" if "e2e" in branches else "") if converted
                     else "seeded random weights from the PyTorch reference, not a trained model"))
+    if extra_metadata:
+        extra_metadata(w)
     add_tensors(w, tensors, say, label=what)
     w.write(out_path)
     say(f"wrote {out_path}: {len(tensors)} tensors, "

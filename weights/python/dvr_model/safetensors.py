@@ -27,6 +27,21 @@ _ELEMENT_BYTES = {"BF16": 2, **{k: np.dtype(v).itemsize for k, v in _NUMPY.items
 _FROM_NUMPY = {np.dtype(v): k for k, v in _NUMPY.items()}
 MAX_HEADER_BYTES = 100 << 20
 INDEX_SUFFIX = ".safetensors.index.json"
+# PyTorch's own checkpoints are pickles (zip archives holding one since torch 1.6). Unpickling runs
+# whatever code the file names, and torch 1.13's torch.load has no weights_only guard, so they are
+# refused rather than read.
+PICKLE_SUFFIXES = (".bin", ".pt", ".pth", ".ckpt", ".pkl", ".bin.index.json")
+CONVERT_FIRST = ("convert to safetensors first (a PyTorch pickle checkpoint is not read: loading "
+                 "one can run arbitrary code)")
+
+
+def pickle_kind(head):
+    """'a zip archive' / 'a pickle' when the first bytes are those of torch.save's formats."""
+    if head.startswith(b"PK\x03\x04"):
+        return "a zip archive (torch.save)"
+    if len(head) >= 2 and head[0] == 0x80 and 2 <= head[1] <= 5:  # PROTO opcode, protocols 2-5
+        return "a pickle (torch.save)"
+    return None
 
 
 class SafetensorsError(ValueError):
@@ -83,6 +98,9 @@ class SafetensorsFile:
         raise SafetensorsError(f"{self.path}: {msg}")
 
     def _parse(self, size):
+        kind = pickle_kind(bytes(self._map[:8]))
+        if kind:
+            self._fail(f"{kind}, not safetensors; {CONVERT_FIRST}")
         (n,) = struct.unpack_from("<Q", self._map, 0)
         if n > MAX_HEADER_BYTES or 8 + n > size:
             self._fail(f"header length {n} does not fit the file's {size} bytes")
@@ -114,6 +132,10 @@ class SafetensorsFile:
                 self._fail(f"tensor '{name}': data_offsets {offsets!r} is not [begin, end]")
             begin, end = offsets
             nbytes = int(np.prod(shape, dtype=np.int64)) * _ELEMENT_BYTES[dtype]
+            if 0 <= begin and end - begin == nbytes and end > buffer_bytes:
+                # A consistent header over too little data: a download or copy cut short.
+                self._fail(f"truncated: tensor '{name}' ends at byte {end} of the data, the "
+                           f"file holds only {buffer_bytes} bytes of data")
             if not 0 <= begin <= end <= buffer_bytes or end - begin != nbytes:
                 self._fail(f"tensor '{name}': data_offsets [{begin}, {end}] do not hold "
                            f"{nbytes} bytes inside the {buffer_bytes}-byte buffer")
@@ -159,11 +181,19 @@ def open_checkpoint(path):
     of those (every *.safetensors.index.json in it, else every *.safetensors). Returns (tensors,
     files): `files` keeps the mappings open."""
     path = os.fspath(path)
+    if not os.path.exists(path):
+        raise SafetensorsError(f"{path}: no such file or folder")
+    if path.endswith(PICKLE_SUFFIXES):
+        raise SafetensorsError(f"{path}: a PyTorch checkpoint, not safetensors; {CONVERT_FIRST}")
     if os.path.isdir(path):
         names = sorted(os.listdir(path))
         index = [n for n in names if n.endswith(INDEX_SUFFIX)]
         parts = index or [n for n in names if n.endswith(".safetensors")]
         if not parts:
+            pickles = [n for n in names if n.endswith(PICKLE_SUFFIXES)]
+            if pickles:
+                raise SafetensorsError(f"{path}: no .safetensors files, only PyTorch checkpoints "
+                                       f"({', '.join(pickles[:3])}); {CONVERT_FIRST}")
             raise SafetensorsError(f"{path}: no .safetensors files")
         tensors, files = {}, []
         for n in parts:
@@ -175,18 +205,35 @@ def open_checkpoint(path):
             files += f
         return tensors, files
     if path.endswith(".json"):
-        with open(path) as f:
-            index = json.load(f)
-        weight_map = index.get("weight_map")
-        if not isinstance(weight_map, dict):
-            raise SafetensorsError(f"{path}: no weight_map")
+        try:
+            with open(path, encoding="utf-8") as f:
+                index = json.load(f)
+        except (UnicodeDecodeError, json.JSONDecodeError) as e:
+            raise SafetensorsError(f"{path}: not a JSON index: {e}") from None
+        weight_map = index.get("weight_map") if isinstance(index, dict) else None
+        if not isinstance(weight_map, dict) or not all(
+                isinstance(v, str) for v in weight_map.values()):
+            raise SafetensorsError(f"{path}: no weight_map of tensor names to shard files")
         folder = os.path.dirname(path)
+        shards = list(dict.fromkeys(weight_map.values()))
+        absent = [s for s in shards if not os.path.isfile(os.path.join(folder, s))]
+        if absent:
+            raise SafetensorsError(f"{path}: shard {absent[0]} is missing"
+                                   + (f" ({len(absent)} of {len(shards)} shards are)"
+                                      if len(absent) > 1 else f" (one of {len(shards)})"))
         opened = {}
         tensors = {}
-        for name, shard in weight_map.items():
-            if shard not in opened:
-                opened[shard] = SafetensorsFile(os.path.join(folder, shard))
-            tensors[name] = opened[shard].tensor(name)
+        try:
+            for name, shard in weight_map.items():
+                if shard not in opened:
+                    opened[shard] = SafetensorsFile(os.path.join(folder, shard))
+                if name not in opened[shard].entries:
+                    raise SafetensorsError(f"{path}: tensor '{name}' is not in its shard {shard}")
+                tensors[name] = opened[shard].tensor(name)
+        except BaseException:
+            for f in opened.values():
+                f.close()
+            raise
         return tensors, list(opened.values())
     f = SafetensorsFile(path)
     return {k: f.tensor(k) for k in f.keys()}, [f]
