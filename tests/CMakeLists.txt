@@ -202,7 +202,11 @@ if(NOT DVR_KERNELS_ONLY)
                      $<TARGET_FILE:test_vla_layouts_python>)
     add_test(NAME test_vla_reference_python
              COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/weights/test_vla_reference.py)
-    set_tests_properties(test_vla_layouts_cross test_vla_reference_python PROPERTIES
-                         ENVIRONMENT PYTHONPATH=${PROJECT_SOURCE_DIR}/weights/python)
+    # Hugging Face layouts through convert-hf; the converted files are planned with diffvla.
+    add_test(NAME test_convert_hf_python
+             COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/weights/test_convert_hf.py
+                     $<TARGET_FILE:diffvla>)
+    set_tests_properties(test_vla_layouts_cross test_vla_reference_python test_convert_hf_python
+                         PROPERTIES ENVIRONMENT PYTHONPATH=${PROJECT_SOURCE_DIR}/weights/python)
   endif()
 endif()

@@ -441,7 +441,8 @@ class Safetensors(unittest.TestCase):
         for msg, h in cases.items():
             with self.assertRaisesRegex(safetensors.SafetensorsError, msg):
                 safetensors.SafetensorsFile(with_header(h))
-        with self.assertRaisesRegex(safetensors.SafetensorsError, "do not hold"):
+        with self.assertRaisesRegex(safetensors.SafetensorsError,
+                                    "truncated: tensor .y. ends at byte"):
             safetensors.SafetensorsFile(with_header(header, tail=raw[8 + n:-4]))
         path = os.path.join(self.dir, "short.safetensors")
         with open(path, "wb") as f:

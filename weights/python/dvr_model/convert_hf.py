@@ -284,7 +284,7 @@ def collect(cfg, inputs, seed, say, configs=None):
                 unused.append(name)
         say(f"{kind}: {path}: {len(tensors)} tensors, {used} used")
         if unused:
-            say(f"{kind}: {len(unused)} tensors not used: " + ", ".join(unused[:8])
+            say(f"{kind}: not used ({len(unused)}): " + ", ".join(unused[:8])
                 + (", ..." if len(unused) > 8 else ""))
         unused_all += unused
         listed = input_files(path, opened)

@@ -12,7 +12,7 @@ and "vla.*").
 import sys
 import time
 
-from dvr_model import export_e2e, export_vla
+from dvr_model import export_vla
 from dvr_model.export_vla import VlaTensor, add_tensors, max_rss_mb
 from dvr_model.gguf import ModelWriter
 
@@ -40,7 +40,8 @@ def export_model(cfg_name, branches, seed, out_path, vla_source=None, prompt=Non
     w = ModelWriter()
     tensors = []
     if "e2e" in branches:
-        import torch
+        import torch  # here, so that VLA-only exports and conversions run without torch
+        from dvr_model import export_e2e
         from dvr_model.reference import e2e
         from dvr_model.reference.config import config as e2e_config
         torch.set_num_threads(2)
