@@ -20,6 +20,7 @@ PACKAGES=(
   libdnnl-dev libbenchmark-dev googletest
   # the PyTorch reference model and export tools run on /usr/bin/python3
   python3 python3-numpy python3-torch
+  python3-sentencepiece
 )
 
 log() { printf '[install-deps] %s\n' "$*"; }

@@ -20,10 +20,16 @@ import numpy as np
 
 from dvr_model import ModelFile, qlayouts, safetensors
 from dvr_model.export import export_model
-from dvr_model.reference.vla_config import synthetic_prompt, vla_config
+from dvr_model.reference.vla_config import (COMMAND_TEXT, PROMPT_PREFIX_TEXT, default_prompt_text,
+                                            synthetic_prompt, vla_config)
 from dvr_model.vla_weights import SeededWeights, param_specs
 
 TINY = vla_config("tiny")
+try:
+    import sentencepiece  # noqa: F401 - scripts/install_deps.sh installs it
+    HAVE_SENTENCEPIECE = True
+except ImportError:
+    HAVE_SENTENCEPIECE = False
 SEED = 3
 DIFFVLA = sys.argv.pop(1) if len(sys.argv) > 1 and not sys.argv[1].startswith("-") else None
 # Keys that name the inputs, and the checksum covering them.
@@ -107,8 +113,8 @@ class ConvertHf(unittest.TestCase):
             "model.mm_projector." + ("0" if "linear_1" in k else "2") + k[k.rindex("."):]: v
             for k, v in self.part("multi_modal_projector.").items()})
 
-    def run_tool(self, *args):
-        env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
+    def run_tool(self, *args, path_first=()):
+        env = dict(os.environ, PYTHONPATH=os.pathsep.join(list(path_first) + sys.path))
         return subprocess.run([sys.executable, "-m", "dvr_model", "convert-hf", "--config",
                                "tiny", "--seed", str(SEED), *args], env=env,
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -119,9 +125,9 @@ class ConvertHf(unittest.TestCase):
         self.assertEqual(r.returncode, 0, r.stderr)
         return out, r.stderr
 
-    def assert_refused(self, pattern, *args):
+    def assert_refused(self, pattern, *args, path_first=()):
         out = os.path.join(self.tmp.name, "refused.dvr")
-        r = self.run_tool(*args, "--out", out)
+        r = self.run_tool(*args, "--out", out, path_first=path_first)
         self.assertEqual(r.returncode, 2, r.stderr)
         lines = r.stderr.strip().splitlines()
         self.assertTrue(lines and lines[-1].startswith("dvr_model: error: "), r.stderr)
@@ -241,6 +247,60 @@ class ConvertHf(unittest.TestCase):
             name, digest = e.split(" sha256:")
             with open(os.path.join(llm, name), "rb") as fh:
                 self.assertEqual(digest, hashlib.sha256(fh.read()).hexdigest(), name)
+
+    def tokenizer(self):
+        """A small SentencePiece model trained on the default prompt texts (LLaMA's special ids:
+        0 unk, 1 BOS, 2 EOS)."""
+        import io
+        import sentencepiece
+        texts = [line.split(": ", 1)[1] for line in default_prompt_text().splitlines()]
+        model = io.BytesIO()
+        sentencepiece.SentencePieceTrainer.train(
+            sentence_iterator=iter(texts * 20), model_writer=model, vocab_size=80,
+            model_type="bpe", minloglevel=2)
+        path = os.path.join(self.folder(f"tok{len(os.listdir(self.tmp.name))}"), "tokenizer.model")
+        with open(path, "wb") as f:
+            f.write(model.getvalue())
+        return path, sentencepiece.SentencePieceProcessor(model_file=path)
+
+    @unittest.skipUnless(HAVE_SENTENCEPIECE, "python3-sentencepiece is not installed")
+    def test_tokenizer_encodes_the_prompt_file_and_the_defaults_for_pieces_it_omits(self):
+        tok, sp = self.tokenizer()
+        prompt = os.path.join(self.tmp.name, "prompt.txt")
+        with open(prompt, "w") as f:
+            f.write("# the left turn worded differently\n\ncommand.left: Turn left now.\n")
+        out, _ = self.convert_ok("tokenized", "--clip", self.clip("c11"),
+                                 "--llm", self.vicuna("v11"), "--llava", self.projector("p11"),
+                                 "--tokenizer", tok, "--prompt-file", prompt)
+        with ModelFile(out) as f:
+            md = f.metadata
+        key = "diffvla_pp.vla.prompt."
+        self.assertEqual(list(md[key + "command_ids.left"]), sp.encode("Turn left now."))
+        self.assertEqual(list(md[key + "command_ids.right"]), sp.encode(COMMAND_TEXT["right"]))
+        self.assertEqual(list(md[key + "prefix_ids"]), sp.encode(PROMPT_PREFIX_TEXT))
+        self.assertRegex(md[key + "source"], r"^sentencepiece sha256:[0-9a-f]{64}; prompt file "
+                         r"prompt\.txt sha256:[0-9a-f]{64}$")
+        self.assertRegex(md["diffvla_pp.provenance.tokenizer.files"][0],
+                         r"^tokenizer\.model sha256:[0-9a-f]{64}$")
+        self.assert_plans(out)
+        with open(prompt, "a") as f:
+            f.write("command.sideways: Fly.\n")
+        self.assert_refused(r"prompt\.txt:4: unknown piece 'command\.sideways'",
+                            "--clip", self.clip("c12"), "--llm", self.vicuna("v12"),
+                            "--llava", self.projector("p12"), "--tokenizer", tok,
+                            "--prompt-file", prompt)
+
+    def test_tokenizer_without_sentencepiece_names_the_debian_package(self):
+        blocked = self.folder("no_sentencepiece")
+        with open(os.path.join(blocked, "sentencepiece.py"), "w") as f:
+            f.write("raise ImportError('No module named sentencepiece')\n")
+        tok = os.path.join(self.tmp.name, "any.model")
+        with open(tok, "wb") as f:
+            f.write(b"x")
+        self.assert_refused(r"--tokenizer needs Debian's python3-sentencepiece", "--clip",
+                            self.clip("c13"), "--llm", self.vicuna("v13"),
+                            "--llava", self.projector("p13"), "--tokenizer", tok,
+                            path_first=[blocked])
 
     # ---- refusals
 

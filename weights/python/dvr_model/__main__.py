@@ -48,9 +48,20 @@ def error_line(e):
     return "dvr_model: error: " + " ".join(text.split())
 
 
+class UsageError(ValueError):
+    pass
+
+
+def _usage_error(parser, message):
+    # argparse would print its usage block first; the one-line form points to --help instead.
+    raise UsageError(f"{parser.prog}: {message} (--help lists the options)")
+
+
 def run(argv):
+    import argparse
     debug = "--debug" in argv[1:]
     argv = [a for a in argv if a != "--debug"] if debug else argv
+    argparse.ArgumentParser.error = _usage_error
     try:
         return _main(argv)
     except (KeyboardInterrupt, SystemExit):

@@ -293,13 +293,18 @@ def add_arguments(p):
                         "8-bit activations)")
     p.add_argument("--tokenizer", help="LLaMA tokenizer.model: encode the prompt with it "
                                        "(needs python3-sentencepiece); default: synthetic ids")
+    p.add_argument("--prompt-file", help="the prompt pieces as text, one '<piece>: <text>' a "
+                                         "line (weights/VLA.md); needs --tokenizer")
     p.add_argument("--out", required=True)
     p.add_argument("--quiet", action="store_true")
 
 
 def prompt_from_args(cfg, a):
     from dvr_model.reference.vla_config import synthetic_prompt, tokenized_prompt
-    return tokenized_prompt(cfg, a.tokenizer) if a.tokenizer else synthetic_prompt(cfg)
+    if a.prompt_file and not a.tokenizer:
+        raise ValueError("--prompt-file needs --tokenizer: the texts are encoded with it")
+    return (tokenized_prompt(cfg, a.tokenizer, a.prompt_file) if a.tokenizer
+            else synthetic_prompt(cfg))
 
 
 def main(args):

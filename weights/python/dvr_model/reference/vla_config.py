@@ -5,6 +5,7 @@ full-size model without torch.
 
 import dataclasses
 import hashlib
+import os
 
 import numpy as np
 
@@ -177,20 +178,74 @@ def synthetic_prompt(cfg):
         source="synthetic")
 
 
-def tokenized_prompt(cfg, tokenizer_model):
+def default_prompt_text():
+    """The prompt pieces in the --prompt-file format (read_prompt_file)."""
+    lines = [f"prefix: {PROMPT_PREFIX_TEXT}"]
+    lines += [f"view_tag.{c}: {t}" for c, t in VIEW_TAG_TEXT.items()]
+    lines += [f"command.{c}: {COMMAND_TEXT[c]}" for c in COMMANDS]
+    return "\n".join(lines) + "\n"
+
+
+def read_prompt_file(path):
+    """Prompt pieces from a text file of `<piece>: <text>` lines, <piece> one of prefix,
+    view_tag.<CAM>, command.<cmd>; blank lines and lines starting with # are skipped. Pieces the
+    file leaves out keep their default text. Returns (prefix, view tags, commands)."""
+    prefix, tags, commands = PROMPT_PREFIX_TEXT, dict(VIEW_TAG_TEXT), dict(COMMAND_TEXT)
+    with open(path, encoding="utf-8") as f:
+        lines = f.read().splitlines()
+    seen = set()
+    for n, line in enumerate(lines, 1):
+        if not line.strip() or line.lstrip().startswith("#"):
+            continue
+        key, sep, text = line.partition(":")
+        key, text = key.strip(), text.strip()
+        where = f"{path}:{n}"
+        if not sep or not text:
+            raise ValueError(f"{where}: expected '<piece>: <text>'")
+        if key in seen:
+            raise ValueError(f"{where}: piece '{key}' given twice")
+        seen.add(key)
+        if key == "prefix":
+            prefix = text
+        elif key.startswith("view_tag.") and key[9:] in VIEW_TAG_TEXT:
+            tags[key[9:]] = text
+        elif key.startswith("command.") and key[8:] in COMMAND_TEXT:
+            commands[key[8:]] = text
+        else:
+            raise ValueError(f"{where}: unknown piece '{key}' (prefix, view_tag.<CAM> with CAM "
+                             f"one of {', '.join(VIEW_TAG_TEXT)}, command.<cmd> with cmd one of "
+                             f"{', '.join(COMMANDS)})")
+    return prefix, tags, commands
+
+
+def tokenized_prompt(cfg, tokenizer_model, prompt_file=None):
     """The prompt encoded by a LLaMA SentencePiece model (Debian's python3-sentencepiece): every
-    piece encoded on its own, without BOS/EOS; BOS is the model's bos_id."""
-    import sentencepiece  # optional dependency, only for real checkpoints
-    sp = sentencepiece.SentencePieceProcessor(model_file=tokenizer_model)
+    piece encoded on its own, without BOS/EOS; BOS is the model's bos_id. prompt_file replaces
+    the default texts (read_prompt_file)."""
+    try:
+        import sentencepiece  # optional dependency, only for real checkpoints
+    except ImportError:
+        raise ValueError("--tokenizer needs Debian's python3-sentencepiece (scripts/install_deps.sh "
+                         "installs it)") from None
     with open(tokenizer_model, "rb") as f:
-        digest = hashlib.sha256(f.read()).hexdigest()
+        data = f.read()
+    try:
+        sp = sentencepiece.SentencePieceProcessor(model_proto=data)
+    except RuntimeError as e:
+        raise ValueError(f"{tokenizer_model}: not a SentencePiece model ({e})") from None
+    source = f"sentencepiece sha256:{hashlib.sha256(data).hexdigest()}"
+    prefix, tags, commands = PROMPT_PREFIX_TEXT, VIEW_TAG_TEXT, COMMAND_TEXT
+    if prompt_file:
+        prefix, tags, commands = read_prompt_file(prompt_file)
+        with open(prompt_file, "rb") as f:
+            source += (f"; prompt file {os.path.basename(prompt_file)} "
+                       f"sha256:{hashlib.sha256(f.read()).hexdigest()}")
 
     def enc(text):
         return tuple(int(i) for i in sp.encode(text))
-    p = Prompt(bos_id=int(sp.bos_id()), prefix_ids=enc(PROMPT_PREFIX_TEXT),
-               view_tag_ids={c: enc(VIEW_TAG_TEXT[c]) for c in cfg.cameras},
-               command_ids={c: enc(COMMAND_TEXT[c]) for c in COMMANDS},
-               source=f"sentencepiece sha256:{digest}")
+    p = Prompt(bos_id=int(sp.bos_id()), prefix_ids=enc(prefix),
+               view_tag_ids={c: enc(tags[c]) for c in cfg.cameras},
+               command_ids={c: enc(commands[c]) for c in COMMANDS}, source=source)
     p.check(cfg)
     return p
 
