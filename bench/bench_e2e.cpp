@@ -36,7 +36,7 @@ class ModelFiles {
   const std::string& path(const std::string& config) {
     auto it = paths_.find(config);
     if (it == paths_.end()) {
-      const std::string p = "/tmp/bench_" + config + "_" + std::to_string(::getpid()) + ".gguf";
+      const std::string p = "/tmp/bench_" + config + "_" + std::to_string(::getpid()) + ".dvr";
       generate_model(config, p, 3);
       it = paths_.emplace(config, p).first;
     }

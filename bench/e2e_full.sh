@@ -12,9 +12,9 @@ OUT=$REPO_ROOT/build/bench-e2e-full
 mkdir -p "$OUT"
 export PYTHONPATH=$REPO_ROOT/weights/python
 
-if [[ ! -f $OUT/model.gguf ]]; then
+if [[ ! -f $OUT/model.dvr ]]; then
   echo "==== exporting the full-size E2E model"
-  /usr/bin/python3 -m dvr_model export-e2e --config full --seed 1 --out "$OUT/model.gguf"
+  /usr/bin/python3 -m dvr_model export-e2e --config full --seed 1 --out "$OUT/model.dvr"
 fi
 if [[ ! -f $OUT/scene/ego.json ]]; then
   echo "==== rendering the full-size sample scene"
@@ -22,7 +22,7 @@ if [[ ! -f $OUT/scene/ego.json ]]; then
 fi
 
 echo "==== runtime (bench_e2e)"
-DVR_BENCH_E2E_MODEL=$OUT/model.gguf DVR_BENCH_E2E_SCENE=$OUT/scene \
+DVR_BENCH_E2E_MODEL=$OUT/model.dvr DVR_BENCH_E2E_SCENE=$OUT/scene \
   "$BUILD/bench/bench_e2e" --benchmark_filter='BM_e2e_model' --benchmark_counters_tabular=true \
   --benchmark_out="$OUT/bench_e2e.json" --benchmark_out_format=json | tee "$OUT/bench_e2e.txt"
 

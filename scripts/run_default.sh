@@ -31,9 +31,9 @@ mkdir -p "$OUT"
 echo "==== export the default model (tiny DiffVLA++: E2E + VLA, seeded weights) and render the sample scene"
 export PYTHONPATH=$REPO_ROOT/weights/python
 /usr/bin/python3 -m dvr_model export --config tiny --branches e2e,vla --seed 1 --llm-weights q4_0 \
-  --out "$OUT/model.gguf"
+  --out "$OUT/model.dvr"
 /usr/bin/python3 -m dvr_model scene --config tiny --out "$OUT/scene"
 
 echo "==== run"
-"$DIFFVLA" run --model "$OUT/model.gguf" --scene "$OUT/scene" --budget 4M --threads 2 \
+"$DIFFVLA" run --model "$OUT/model.dvr" --scene "$OUT/scene" --budget 4M --threads 2 \
   --json "$OUT/result.json" --viz "$OUT/result.png" "$@"

@@ -28,7 +28,7 @@ namespace {
 
 // The synthetic tiny model, written once per process and removed at exit.
 struct TinyModel {
-  std::string path = ::testing::TempDir() + "/e2e_tiny_" + std::to_string(::getpid()) + ".gguf";
+  std::string path = ::testing::TempDir() + "/e2e_tiny_" + std::to_string(::getpid()) + ".dvr";
   TinyModel() { generate_model("e2e-tiny-synthetic", path, 11); }
   ~TinyModel() { std::remove(path.c_str()); }
 };
@@ -343,7 +343,7 @@ std::string copy_with(const ModelFile& m, const std::string& key, int64_t value)
   for (const TensorInfo& t : m.tensors())
     w.add_tensor(t.name, t.dtype, t.shape, t.data, t.nbytes, t.layout);
   const std::string path =
-      ::testing::TempDir() + "/e2e_edit_" + std::to_string(::getpid()) + ".gguf";
+      ::testing::TempDir() + "/e2e_edit_" + std::to_string(::getpid()) + ".dvr";
   w.write(path);
   return path;
 }

@@ -20,7 +20,7 @@ namespace {
 
 std::string temp_model(const std::string& config) {
   const std::string path = ::testing::TempDir() + "/session_" + config + "_" +
-                           std::to_string(::getpid()) + ".gguf";
+                           std::to_string(::getpid()) + ".dvr";
   generate_model(config, path, 7);
   return path;
 }
@@ -210,7 +210,7 @@ TEST(Session, MalformedHyperParametersAreRejectedWithTheTensorName) {
   std::vector<float> bias(16, 0.0f);
   w.add_tensor("mlp.layers.0.weight", DType::f32, {16, 9}, packed.data(), packed.size() * 4, "gemm_f32_nr16");
   w.add_tensor("mlp.layers.0.bias", DType::f32, {16}, bias.data(), bias.size() * 4);
-  const std::string path = ::testing::TempDir() + "/broken_" + std::to_string(::getpid()) + ".gguf";
+  const std::string path = ::testing::TempDir() + "/broken_" + std::to_string(::getpid()) + ".dvr";
   w.write(path);
   auto s = Session::load(path);
   try {

@@ -1,14 +1,14 @@
-"""python3 -m dvr_model FILE                 print a model file's metadata and tensor directory
-python3 -m dvr_model export-e2e ...        export the E2E branch with seeded weights
-python3 -m dvr_model scene ...             render the sample scene for a config's camera rig
-python3 -m dvr_model golden ...            run the reference on the sample scene, store outputs
-python3 -m dvr_model export-vla ...        export the VLA branch with seeded weights
-python3 -m dvr_model export ...            export both branches (or either) into one file
-python3 -m dvr_model convert-hf ...        convert CLIP / LLaVA / Vicuna safetensors (VLA branch)
-python3 -m dvr_model golden-vla ...        run the VLA reference on the sample scene, store outputs
-python3 -m dvr_model golden-reseal DIR...  rewrite golden files in the current model-file format
-python3 -m dvr_model bench-reference ...   time the E2E reference's forward pass on a scene
-(`python3 -m dvr_model COMMAND --help` for the options.)
+"""scripts/dvr-model FILE                 print a model file's metadata and tensor directory
+scripts/dvr-model export-e2e ...        export the E2E branch with seeded weights
+scripts/dvr-model scene ...             render the sample scene for a config's camera rig
+scripts/dvr-model golden ...            run the reference on the sample scene, store outputs
+scripts/dvr-model export-vla ...        export the VLA branch with seeded weights
+scripts/dvr-model export ...            export both branches (or either) into one file
+scripts/dvr-model convert-hf ...        convert CLIP / LLaVA / Vicuna safetensors (VLA branch)
+scripts/dvr-model golden-vla ...        run the VLA reference on the sample scene, store outputs
+scripts/dvr-model golden-reseal DIR...  rewrite golden files in the current model-file format
+scripts/dvr-model bench-reference ...   time the E2E reference's forward pass on a scene
+(`scripts/dvr-model COMMAND --help` for the options.)
 
 A failure prints one line, `dvr_model: error: ...`, and exits with status 2; --debug (anywhere
 on the command line) shows the Python traceback instead."""

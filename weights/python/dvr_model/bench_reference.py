@@ -1,7 +1,7 @@
 """Times the PyTorch reference's E2E forward pass on a scene folder, for the runtime/reference
 speed ratio that bench/e2e_full.sh prints beside the runtime's own benchmark.
 
-    python3 -m dvr_model bench-reference --config full --seed 1 --scene DIR [--threads 2] [--repeat 3]
+    scripts/dvr-model bench-reference --config full --seed 1 --scene DIR [--threads 2] [--repeat 3]
 
 Prints one line per pass and a final `reference_median_seconds <s>` line."""
 import argparse
@@ -11,7 +11,7 @@ import time
 
 
 def main(args):
-    p = argparse.ArgumentParser(prog="python3 -m dvr_model bench-reference", description=__doc__)
+    p = argparse.ArgumentParser(prog="scripts/dvr-model bench-reference", description=__doc__)
     p.add_argument("--config", required=True, choices=("tiny", "medium", "full"))
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--scene", required=True)

@@ -1,7 +1,7 @@
 """Converts Hugging Face safetensors checkpoints of the VLA branch's parts into a model file
 (weights/VLA.md "Real weights").
 
-    python3 -m dvr_model convert-hf --config full \
+    scripts/dvr-model convert-hf --config full \
         --clip clip-vit-large-patch14-336/ --llm vicuna-7b-v1.5/ [--llava llava-v1.5-7b/] \
         [--heads diffvla_heads.safetensors] [--tokenizer vicuna-7b-v1.5/tokenizer.model] \
         --llm-weights q4_0 --out vla.dvr
@@ -367,7 +367,7 @@ def convert(cfg, inputs, out_path, attn_layout, ffn_layout, prompt, seed=1, bran
 def main(args):
     import argparse
     from dvr_model.export import parse_branches
-    p = argparse.ArgumentParser(prog="python3 -m dvr_model convert-hf",
+    p = argparse.ArgumentParser(prog="scripts/dvr-model convert-hf",
                                 description="Convert CLIP / LLaVA-1.5 / Vicuna safetensors into "
                                             "a model file.")
     export_vla.add_arguments(p)

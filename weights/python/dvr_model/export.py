@@ -1,6 +1,6 @@
 """One model file holding the E2E branch, the VLA branch or both (weights/E2E.md, weights/VLA.md).
 
-    python3 -m dvr_model export --config tiny --branches e2e,vla --seed 1 --llm-weights q4_0 \
+    scripts/dvr-model export --config tiny --branches e2e,vla --seed 1 --llm-weights q4_0 \
         --out model.dvr
 
 The E2E part is export_e2e's (its metadata, then its tensors); the VLA part follows with its
@@ -84,7 +84,7 @@ def main(args):
     import argparse
     from dvr_model.reference.vla_config import vla_config
     from dvr_model.vla_weights import SeededWeights
-    p = argparse.ArgumentParser(prog="python3 -m dvr_model export",
+    p = argparse.ArgumentParser(prog="scripts/dvr-model export",
                                 description="Export seeded E2E and/or VLA branches into one "
                                             "model file.")
     export_vla.add_arguments(p)

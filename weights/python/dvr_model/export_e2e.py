@@ -5,7 +5,7 @@ b' = beta - mean * g / sqrt(var + eps), in double precision, rounded once to f32
 are packed as gemm_f32_nr16, convolution weights as conv2d_f32 (dvr_model.layouts); everything
 else is row-major f32. Tensors are produced one at a time while the file is written.
 
-    python3 -m dvr_model export-e2e --config tiny --seed 1 --out model.dvr
+    scripts/dvr-model export-e2e --config tiny --seed 1 --out model.dvr
 """
 
 import sys
@@ -186,7 +186,7 @@ def export(cfg, seed, out_path, progress=None):
 def main(args):
     import argparse
     import torch
-    p = argparse.ArgumentParser(prog="python3 -m dvr_model export-e2e",
+    p = argparse.ArgumentParser(prog="scripts/dvr-model export-e2e",
                                 description="Export the E2E branch with seeded weights.")
     p.add_argument("--config", required=True, choices=("tiny", "medium", "full"))
     p.add_argument("--seed", type=int, default=1)

@@ -8,9 +8,9 @@ largest tensor whatever the config. The LLM linears are quantised (q4_0_x16 or q
 tensor group: attention, FFN), the other linears packed as gemm_f32_nr16, the patch embedding as
 conv2d_f32 (patch_embed_f32 reads those bytes), everything else row-major f32.
 
-    python3 -m dvr_model export-vla --config tiny --seed 1 --llm-weights q4_0 --out vla.dvr
+    scripts/dvr-model export-vla --config tiny --seed 1 --llm-weights q4_0 --out vla.dvr
 
-`python3 -m dvr_model export --branches e2e,vla` (export.py) puts both branches into one file.
+`scripts/dvr-model export --branches e2e,vla` (export.py) puts both branches into one file.
 """
 
 import resource
@@ -309,7 +309,7 @@ def prompt_from_args(cfg, a):
 
 def main(args):
     import argparse
-    p = argparse.ArgumentParser(prog="python3 -m dvr_model export-vla",
+    p = argparse.ArgumentParser(prog="scripts/dvr-model export-vla",
                                 description="Export the VLA branch with seeded weights.")
     add_arguments(p)
     a = p.parse_args(args)

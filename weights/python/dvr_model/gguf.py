@@ -9,7 +9,7 @@ give identical files); ModelFile reads and validates it, for tests and inspectio
     w.add_tensor("vla.llm.layers.0.wq_q4", blocks, layout="q4_0_x8", shape=(4096, 4096))
     w.write("model.dvr")
 
-Standard library and numpy only. `python3 -m dvr_model FILE` prints a file's contents.
+Standard library and numpy only. `scripts/dvr-model FILE` prints a file's contents.
 """
 
 import enum
@@ -692,15 +692,12 @@ class ModelFile:
 
 
 def main(argv):
-    if len(argv) != 2:
-        print("usage: python3 -m dvr_model FILE", file=sys.stderr)
-        return 2
-    try:
-        mf = ModelFile(argv[1])
-    except (ModelFileError, OSError) as e:
-        print(e, file=sys.stderr)
-        return 1
-    with mf:
+    if len(argv) != 2 or argv[1].startswith("-"):
+        what = f"unknown command or option '{' '.join(argv[1:])}'" if argv[1:] else "no command"
+        raise ValueError(f"{what} (usage: scripts/dvr-model FILE or COMMAND ...; --help lists "
+                         "the commands)")
+    # A file that does not open is reported by the caller in one line (__main__.run).
+    with ModelFile(argv[1]) as mf:
         print(f"{mf.path}: GGUF v{mf.version}, {len(mf.metadata)} metadata keys, "
               f"{len(mf.tensors)} tensors, data at {mf.data_start}, metadata checksum "
               f"0x{mf.metadata_crc32:08x}")

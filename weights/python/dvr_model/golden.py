@@ -1,6 +1,6 @@
 """Golden outputs of the E2E reference on the sample scene (tests/golden/).
 
-    python3 -m dvr_model golden --config tiny --out tests/golden/e2e_tiny
+    scripts/dvr-model golden --config tiny --out tests/golden/e2e_tiny
 
 renders the sample scene for the config's rig, reads it back from the PNGs, exports the model
 (to hash it), runs the reference and writes OUT/golden.dvr (a model-format file: tensors plus
@@ -168,12 +168,12 @@ def readme(cfg, seed, command, torch_version, out, supplied, scene_dir, full):
         "Produced by the PyTorch reference (`weights/python/dvr_model/reference/e2e.py`) with",
         "",
         "```",
-        f"PYTHONPATH=weights/python /usr/bin/python3 -m dvr_model {command}",
+        f"scripts/dvr-model {command}",
         "```",
         "",
         f"(torch {torch_version}, numpy {np.__version__}, 2 threads). The model it ran is exactly",
         "the file",
-        f"`python3 -m dvr_model export-e2e --config {cfg.name} --seed {seed} --out model.dvr`",
+        f"`scripts/dvr-model export-e2e --config {cfg.name} --seed {seed} --out model.dvr`",
         "writes (its sha256 is `golden.model_file_sha256`). Vocabulary: "
         f"`{out_vocab_source(cfg)}`.",
         "",
@@ -185,7 +185,7 @@ def readme(cfg, seed, command, torch_version, out, supplied, scene_dir, full):
                   f"dvr_model scene --config {cfg.name} --out DIR` renders the same pixels "
                   "(`golden.scene_sha256`)."]
     else:
-        lines += [f"Not stored: `python3 -m dvr_model scene --config {cfg.name} --out DIR` renders "
+        lines += [f"Not stored: `scripts/dvr-model scene --config {cfg.name} --out DIR` renders "
                   "it; its pixels, drivable masks and ego status hash to `golden.scene_sha256`."]
     lines += [
         "",
@@ -248,7 +248,7 @@ def readme(cfg, seed, command, torch_version, out, supplied, scene_dir, full):
 def main(args):
     import argparse
     from dvr_model.reference.config import CONFIG_NAMES, config
-    p = argparse.ArgumentParser(prog="python3 -m dvr_model golden",
+    p = argparse.ArgumentParser(prog="scripts/dvr-model golden",
                                 description="Run the E2E reference on the sample scene and store "
                                             "its outputs.")
     p.add_argument("--config", required=True, choices=CONFIG_NAMES)

@@ -1,6 +1,6 @@
 """Rewrites committed golden files (tests/golden/*/golden.dvr) in the current model-file format.
 
-    python3 -m dvr_model golden-reseal tests/golden/e2e_tiny tests/golden/vla_medium ...
+    scripts/dvr-model golden-reseal tests/golden/e2e_tiny tests/golden/vla_medium ...
 
 A golden file is a model-format file, and it names the model file its outputs came from by sha256
 (`golden.model_file_sha256`). A format change alters both without changing a single output, so
@@ -135,7 +135,7 @@ def reseal(golden_dir, progress=lambda m: None):
 
 def main(args):
     import argparse
-    p = argparse.ArgumentParser(prog="python3 -m dvr_model golden-reseal",
+    p = argparse.ArgumentParser(prog="scripts/dvr-model golden-reseal",
                                 description="Rewrite golden files in the current model-file "
                                             "format, with the sha256 of the model the current "
                                             "exporter writes; outputs unchanged.")

@@ -1,6 +1,6 @@
 """Golden outputs of the VLA reference on the sample scene (tests/golden/vla_<config>).
 
-    python3 -m dvr_model golden-vla --config tiny --out tests/golden/vla_tiny
+    scripts/dvr-model golden-vla --config tiny --out tests/golden/vla_tiny
 
 exports the combined model (E2E + VLA, LLM linears in --llm-weights, default q4_0) to hash it,
 renders the sample scene for the config's rig, runs the E2E reference (its BEV, agents and
@@ -221,12 +221,12 @@ def readme(cfg_name, seed, attn_layout, ffn_layout, command, res, full,
         "branch by `reference/e2e.py`) with",
         "",
         "```",
-        f"PYTHONPATH=weights/python /usr/bin/python3 -m dvr_model {command}",
+        f"scripts/dvr-model {command}",
         "```",
         "",
         f"(torch {torch.__version__}, numpy {np.__version__}, 2 threads). The model it ran is the "
         "file",
-        f"`python3 -m dvr_model export --config {cfg_name} --branches e2e,vla --seed {seed} "
+        f"`scripts/dvr-model export --config {cfg_name} --branches e2e,vla --seed {seed} "
         f"--llm-weights {llm}"
         + (" --vision-weights q8_0" if vision_layout.startswith("q8") else "")
         + " --out model.dvr`",
@@ -244,7 +244,7 @@ def readme(cfg_name, seed, attn_layout, ffn_layout, command, res, full,
         "",
         "## Scene",
         "",
-        f"The sample scene `python3 -m dvr_model scene --config {cfg_name} --out DIR` renders, "
+        f"The sample scene `scripts/dvr-model scene --config {cfg_name} --out DIR` renders, "
         "not stored here"
         + (" (it is `tests/golden/e2e_tiny/scene`)." if cfg_name == "tiny" else "."),
         "Its pixels, drivable masks and ego status hash to `golden.scene_sha256`. Navigation",
@@ -348,7 +348,7 @@ def readme(cfg_name, seed, attn_layout, ffn_layout, command, res, full,
 def main(args):
     import argparse
     from dvr_model.export_vla import VISION_CHOICES, WEIGHT_CHOICES, layouts_from_args
-    p = argparse.ArgumentParser(prog="python3 -m dvr_model golden-vla",
+    p = argparse.ArgumentParser(prog="scripts/dvr-model golden-vla",
                                 description="Run the VLA reference on the sample scene and store "
                                             "its outputs.")
     p.add_argument("--config", required=True, choices=("tiny", "medium"))

@@ -425,7 +425,7 @@ def write_sample_scene(out_dir, cameras):
 def main(args):
     import argparse
     from dvr_model.reference.config import CONFIG_NAMES, config
-    p = argparse.ArgumentParser(prog="python3 -m dvr_model scene",
+    p = argparse.ArgumentParser(prog="scripts/dvr-model scene",
                                 description="Render the sample scene for a config's camera rig "
                                             "(docs/SCENE_FORMAT.md).")
     p.add_argument("--config", required=True, choices=CONFIG_NAMES)
