@@ -194,8 +194,11 @@ if(NOT DVR_KERNELS_ONLY)
     add_test(NAME test_layouts_cross
              COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/weights/layouts_cross.py
                      $<TARGET_FILE:test_layouts_python>)
+    # The model files through a GGUF reader written from the specification alone.
+    add_test(NAME test_gguf_interop_python
+             COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/weights/test_gguf_interop.py)
     set_tests_properties(test_model_file_python test_model_file_cross test_e2e_reference_python
-                         test_layouts_cross PROPERTIES
+                         test_layouts_cross test_gguf_interop_python PROPERTIES
                          ENVIRONMENT PYTHONPATH=${PROJECT_SOURCE_DIR}/weights/python)
     add_test(NAME test_vla_layouts_cross
              COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/weights/vla_layouts_cross.py
