@@ -2,9 +2,9 @@
 (weights/VLA.md "Real weights").
 
     scripts/dvr-model convert-hf --config full \
-        --clip clip-vit-large-patch14-336/ --llm vicuna-7b-v1.5/ [--llava llava-v1.5-7b/] \
+        --clip clip-vit-large-patch14-336/ --llm vicuna-7b-v1.5/ --llava llava-v1.5-7b/ \
         [--heads diffvla_heads.safetensors] [--tokenizer vicuna-7b-v1.5/tokenizer.model] \
-        --llm-weights q4_0 --out vla.dvr
+        [--prompt-file prompt.txt] --llm-weights q4_0 --out vla.dvr
 
 Each input is a .safetensors file, a sharded checkpoint's *.safetensors.index.json, or a folder
 holding either. Names are brought to the reference's (vla_weights.param_specs) by NAME_RULES;
@@ -13,7 +13,11 @@ Later inputs override earlier ones in the order --clip, --llm, --llava, --heads 
 checkpoint carries its own fine-tuned LLM). fp16 and bf16 weights are widened to float32 exactly,
 then packed or quantised like seeded ones. The project's own parts (driving adapter, action
 queries, waypoint head) have no public weights: unless --heads supplies them they are seeded from
---seed, and diffvla_pp.vla.weights_source says so.
+--seed, and diffvla_pp.vla.weights_source says so; the projector has to come from --llava.
+
+Each input's config.json is checked against --config (check_configs) and its eps / RoPE theta /
+positions go into the file. PyTorch pickle checkpoints are refused (safetensors.py). Every input
+file's SHA-256 is recorded under diffvla_pp.provenance.*.
 """
 
 import dataclasses
@@ -262,18 +266,20 @@ def input_files(path, opened):
 # ----------------------------------------------------------------------------------------------
 
 
-def collect(cfg, inputs, seed, say, configs=None):
+def collect(cfg, inputs, seed, say, configs=None, files=None):
     """inputs: source kind -> path. Returns (ArrayWeights, open files, description, provenance
-    {kind: (files, revision)})."""
+    {kind: (files, revision)}). Files are opened into `files` when given, so that the caller can
+    close them also when this raises."""
     wanted = set(p.name for p in param_specs(cfg))
-    arrays, origin, files, provenance, unused_all = {}, {}, [], {}, []
+    files = [] if files is None else files
+    arrays, origin, provenance, unused_all = {}, {}, {}, []
     configs = configs or {}
     for kind in SOURCE_ORDER:
         path = inputs.get(kind)
         if not path:
             continue
         tensors, opened = safetensors.open_checkpoint(path)
-        files += opened
+        files.extend(opened)
         used, unused = 0, []
         for name, a in tensors.items():
             ref = reference_name(name)
@@ -354,8 +360,9 @@ def convert(cfg, inputs, out_path, attn_layout, ffn_layout, prompt, seed=1, bran
         if where is None:
             say(f"{kind}: no config.json beside {inputs[kind]}: the {cfg.name} config's "
                 "hyper-parameters are assumed")
-    src, files, _, provenance = collect(cfg, inputs, seed, say, configs)
+    files = []
     try:
+        src, _, _, provenance = collect(cfg, inputs, seed, say, configs, files)
         return export_model(cfg.name, branches, seed, out_path, src, prompt, attn_layout,
                             ffn_layout, say, vision_layout=vision_layout, vla_cfg=cfg,
                             extra_metadata=provenance_writer(provenance, tokenizer))
