@@ -240,6 +240,7 @@ class ConvertHf(unittest.TestCase):
             md = f.metadata
         self.assertEqual(md["diffvla_pp.provenance.clip.revision"], rev)
         self.assertNotIn("diffvla_pp.provenance.llm.revision", md)
+        self.assertNotIn("diffvla_pp.provenance.llava.revision", md)
         listed = md["diffvla_pp.provenance.llm.files"]
         want = sorted(os.listdir(llm))
         self.assertEqual(sorted(e.split(" ")[0] for e in listed), want)
@@ -302,7 +303,26 @@ class ConvertHf(unittest.TestCase):
                             "--llava", self.projector("p13"), "--tokenizer", tok,
                             path_first=[blocked])
 
+    def test_a_local_dir_download_records_its_revision(self):
+        rev = "89abcdef0123456789abcdef0123456789abcdef"
+        llava = self.projector("p14")
+        meta = os.path.join(llava, ".cache", "huggingface", "download")
+        os.makedirs(meta)
+        with open(os.path.join(meta, "model.safetensors.metadata"), "w") as f:
+            f.write(f"{rev}\n\"etag\"\n1700000000.0\n")
+        out, _ = self.convert_ok("local_dir", "--clip", self.clip("c14"),
+                                 "--llm", self.vicuna("v14"), "--llava", llava)
+        with ModelFile(out) as f:
+            self.assertEqual(f.metadata["diffvla_pp.provenance.llava.revision"], rev)
+
     # ---- refusals
+
+    def test_a_malformed_command_line_is_one_line_too(self):
+        r = self.run_tool("--clip", self.tmp.name)  # no --out
+        self.assertEqual(r.returncode, 2)
+        self.assertEqual(len(r.stderr.strip().splitlines()), 1, r.stderr)
+        self.assertRegex(r.stderr, r"^dvr_model: error: .*convert-hf: the following arguments "
+                                   r"are required: --out")
 
     def test_a_conflicting_config_is_refused_naming_field_and_values(self):
         llava = self.projector("p5")
@@ -337,6 +357,12 @@ class ConvertHf(unittest.TestCase):
         for where in (d, os.path.join(d, "pytorch_model.bin.index.json")):
             self.assert_refused(r"convert to safetensors first", "--clip", self.clip(
                 f"c7{len(where)}"), "--llm", where, "--llava", self.projector(f"p7{len(where)}"))
+        single = os.path.join(self.folder("projector_bin"), "mm_projector.bin")
+        with open(single, "wb") as f:
+            f.write(b"PK\x03\x04" + bytes(60))
+        self.assert_refused(r"mm_projector\.bin: a PyTorch checkpoint.*convert to safetensors "
+                            r"first", "--clip", self.clip("c7s"), "--llm", self.vicuna("v7s"),
+                            "--llava", single)
         disguised = os.path.join(self.folder("disguised"), "model.safetensors")
         with open(disguised, "wb") as f:
             f.write(b"\x80\x02}q\x00" + bytes(60))
