@@ -49,6 +49,13 @@ LLAMA_CONFIG = {"model_type": "llama", "architectures": ["LlamaForCausalLM"], "h
                 "max_position_embeddings": 256}
 
 
+# CLIPImageProcessor's settings for OpenAI's CLIP, at the tiny config's image size.
+PREPROCESSOR = {"crop_size": {"height": 28, "width": 28}, "do_center_crop": True,
+                "do_normalize": True, "do_rescale": True, "rescale_factor": 1 / 255,
+                "image_mean": [0.48145466, 0.4578275, 0.40821073],
+                "image_std": [0.26862954, 0.26130258, 0.27577711], "size": {"shortest_edge": 28}}
+
+
 def weights():
     src = SeededWeights(TINY, SEED)
     return {p.name: src.rows(p.name) for p in param_specs(TINY)}
@@ -96,11 +103,14 @@ class ConvertHf(unittest.TestCase):
                                                   "action_queries"))})
         return path
 
-    def clip(self, name="clip", config=CLIP_CONFIG, convert=lambda a: a):
+    def clip(self, name="clip", config=CLIP_CONFIG, convert=lambda a: a, preprocessor=None):
         t = self.part("vision_model.", convert=convert)
         t["text_model.embeddings.token_embedding.weight"] = np.zeros((5, 16), np.float32)
         t["logit_scale"] = np.array(4.6, np.float32)
-        return self.folder(name, t, config)
+        d = self.folder(name, t, config)
+        if preprocessor is not None:
+            write_json(os.path.join(d, "preprocessor_config.json"), preprocessor)
+        return d
 
     def vicuna(self, name="vicuna", config=LLAMA_CONFIG, convert=lambda a: a, shard_bytes=40000):
         t = self.part("model.", convert=convert)
@@ -156,7 +166,8 @@ class ConvertHf(unittest.TestCase):
     # ---- conversions that work
 
     def test_single_files_and_shards_with_configs_convert_to_the_direct_export(self):
-        out, log = self.convert_ok("good", "--clip", self.clip("c1"), "--llm", self.vicuna("v1"),
+        out, log = self.convert_ok("good", "--clip", self.clip("c1", preprocessor=PREPROCESSOR),
+                                   "--llm", self.vicuna("v1"),
                                    "--llava", self.projector("p1"), "--heads", self.own_heads())
         md = self.assert_same_as_direct(out)
         self.assertNotIn("seeded", md["diffvla_pp.vla.weights_source"])
@@ -225,6 +236,22 @@ class ConvertHf(unittest.TestCase):
         self.assertEqual(md["diffvla_pp.vla.llm.max_positions"], 64)
         self.assertAlmostEqual(md["diffvla_pp.vla.vision.norm_eps"], 1e-6, delta=1e-12)
         self.assert_plans(out)
+
+    def test_the_processors_normalisation_is_recorded_on_the_0_255_scale(self):
+        pre = dict(PREPROCESSOR, image_mean=[0.5, 0.5, 0.5], image_std=[0.25, 0.25, 0.25])
+        clip = self.clip("c15", preprocessor=pre)
+        out, _ = self.convert_ok("normalisation", "--clip", clip, "--llm", self.vicuna("v15"),
+                                 "--llava", self.projector("p15"))
+        with ModelFile(out) as f:
+            md = f.metadata
+            files = md["diffvla_pp.provenance.clip.files"]
+        self.assertEqual(list(md["diffvla_pp.vla.image_mean"]), [127.5] * 3)
+        self.assertEqual(list(md["diffvla_pp.vla.image_std"]), [63.75] * 3)
+        self.assertIn("preprocessor_config.json", [e.split(" ")[0] for e in files])
+        self.assert_refused(r"preprocessor_config\.json: the processed image size is 336, the "
+                            r"tiny config needs 28", "--clip", self.clip(
+                                "c16", preprocessor=dict(PREPROCESSOR, crop_size=336)),
+                            "--llm", self.vicuna("v16"), "--llava", self.projector("p16"))
 
     def test_provenance_lists_every_input_file_with_its_sha256_and_the_revision(self):
         import hashlib

@@ -197,16 +197,59 @@ def check_llava(where, values, cfg, found):
         expect("mm_hidden_size", cfg.vision_dim, "the projector's input is the CLIP width")
 
 
+def check_preprocessor(where, p, cfg, found):
+    """CLIPImageProcessor's preprocessor_config.json: the input size must be the config's; the
+    normalisation (on the 0-1 scale there) goes into the file on the runtime's 0-255 scale."""
+    def size_of(key):
+        v = p.get(key)
+        if isinstance(v, dict):
+            v = v.get("height", v.get("shortest_edge"))
+        return v
+    size = size_of("crop_size") if p.get("do_center_crop", True) and "crop_size" in p \
+        else size_of("size")
+    if size is not None and size != cfg.input_size:
+        raise ConvertError(f"{where}: the processed image size is {json.dumps(size)}, the "
+                           f"{cfg.name} config needs {cfg.input_size}")
+    if p.get("do_normalize", True) is not True:
+        raise ConvertError(f"{where}: do_normalize is {json.dumps(p.get('do_normalize'))}; the "
+                           "runtime always normalises with image_mean / image_std")
+    factor = p.get("rescale_factor", 1.0 / 255.0)
+    if not isinstance(factor, (int, float)) or abs(factor - 1.0 / 255.0) > 1e-9:
+        raise ConvertError(f"{where}: rescale_factor is {json.dumps(factor)}; the runtime "
+                           "scales pixels by 1/255")
+    for key, lo in (("image_mean", 0.0), ("image_std", 1e-3)):
+        v = p.get(key)
+        if v is None:
+            continue
+        if (not isinstance(v, list) or len(v) != 3
+                or not all(isinstance(x, (int, float)) and lo <= 255.0 * x <= 255.0 for x in v)):
+            raise ConvertError(f"{where}: {key} is {json.dumps(v)}; the runtime needs 3 values "
+                               f"in [{lo / 255.0:g}, 1] (one per RGB channel)")
+        found[key] = tuple(float(x) * 255.0 for x in v)
+
+
 def check_configs(cfg, inputs):
-    """Reads each input's config.json and checks it against cfg. Returns (cfg with the
-    checkpoints' eps / theta / positions, {kind: config.json path or None})."""
+    """Reads each input's config.json (and a CLIP or LLaVA folder's preprocessor_config.json)
+    and checks them against cfg. Returns (cfg with the checkpoints' eps / theta / positions /
+    normalisation, {kind: [the files read]})."""
     found, configs = {}, {}
     for kind in SOURCE_ORDER:
         path = inputs.get(kind)
         if not path or kind == "heads":
             continue
         where, c = read_config(path)
-        configs[kind] = where
+        configs[kind] = [where] if where else []
+        pre = os.path.join(config_folder(path), "preprocessor_config.json")
+        if kind in ("clip", "llava") and os.path.isfile(pre):
+            try:
+                with open(pre, encoding="utf-8") as f:
+                    pc = json.load(f)
+            except (UnicodeDecodeError, json.JSONDecodeError) as e:
+                raise ConvertError(f"{pre}: not JSON: {e}") from None
+            if not isinstance(pc, dict):
+                raise ConvertError(f"{pre}: not a JSON object")
+            check_preprocessor(pre, pc, cfg, found)
+            configs[kind].append(pre)
         if c is None:
             continue
         if kind == "clip":
@@ -293,9 +336,7 @@ def collect(cfg, inputs, seed, say, configs=None, files=None):
             say(f"{kind}: not used ({len(unused)}): " + ", ".join(unused[:8])
                 + (", ..." if len(unused) > 8 else ""))
         unused_all += unused
-        listed = input_files(path, opened)
-        if configs.get(kind):
-            listed.append(configs[kind])
+        listed = input_files(path, opened) + list(configs.get(kind, ()))
         _, c = read_config(path) if configs.get(kind) else (None, None)
         provenance[kind] = (listed, revision_of(config_folder(path), c))
     needed = needed_names(cfg)
@@ -356,8 +397,8 @@ def convert(cfg, inputs, out_path, attn_layout, ffn_layout, prompt, seed=1, bran
         if inputs.get(kind) and not os.path.exists(inputs[kind]):
             raise ConvertError(f"--{kind} {inputs[kind]}: no such file or folder")
     cfg, configs = check_configs(cfg, inputs)
-    for kind, where in configs.items():
-        if where is None:
+    for kind, read in configs.items():
+        if not any(r.endswith(os.sep + "config.json") for r in read):
             say(f"{kind}: no config.json beside {inputs[kind]}: the {cfg.name} config's "
                 "hyper-parameters are assumed")
     files = []
