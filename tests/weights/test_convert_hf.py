@@ -318,6 +318,13 @@ class ConvertHf(unittest.TestCase):
                             "--llava", self.projector("p12"), "--tokenizer", tok,
                             "--prompt-file", prompt)
 
+    def test_a_prompt_file_without_tokenizer_is_refused(self):
+        prompt = os.path.join(self.tmp.name, "lonely_prompt.txt")
+        with open(prompt, "w") as f:
+            f.write("prefix: Drive.\n")
+        self.assert_refused(r"--prompt-file needs --tokenizer", "--clip", self.clip("c17"),
+                            "--llm", self.vicuna("v17"), "--prompt-file", prompt)
+
     def test_tokenizer_without_sentencepiece_names_the_debian_package(self):
         blocked = self.folder("no_sentencepiece")
         with open(os.path.join(blocked, "sentencepiece.py"), "w") as f:
