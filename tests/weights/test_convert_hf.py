@@ -372,6 +372,15 @@ class ConvertHf(unittest.TestCase):
                 llm = self.vicuna(f"bad{i}", dict(LLAMA_CONFIG, **{key: value}), shard_bytes=None)
                 self.assert_refused(pattern, "--clip", self.clip(f"cb{i}"), "--llm", llm,
                                     "--llava", llava)
+        # The Vicuna folder: every conflicting field is named in the one line.
+        llm = self.vicuna("bad_all", dict(LLAMA_CONFIG, rms_norm_eps=1e-6, rope_theta=500000.0,
+                                          rope_scaling={"type": "linear", "factor": 2.0},
+                                          max_position_embeddings=64, hidden_act="gelu",
+                                          num_hidden_layers=32))
+        line = self.assert_refused(r"num_hidden_layers is 32, the tiny config needs 2; "
+                                   r"hidden_act is \"gelu\".*; rope_scaling is", "--clip",
+                                   self.clip("cball"), "--llm", llm, "--llava", llava)
+        self.assertNotIn("rms_norm_eps", line)  # a value the runtime takes, not a conflict
         clip = dict(CLIP_CONFIG, vision_config=dict(CLIP_CONFIG["vision_config"], image_size=336))
         self.assert_refused(r"vision_config\.image_size is 336, the tiny config needs 28",
                             "--clip", self.clip("cbad", clip), "--llm", self.vicuna("v5"),

@@ -110,10 +110,11 @@ def read_config(path):
 
 
 class _Checker:
-    """Compares one config (section) with what --config needs; raises on the first mismatch."""
+    """Compares one config (section) with what --config needs, adding each mismatch to
+    `problems` so that one error can name them all."""
 
-    def __init__(self, where, section, values, defaults, cfg_name):
-        self.where, self.section, self.cfg_name = where, section, cfg_name
+    def __init__(self, problems, section, values, defaults, cfg_name):
+        self.problems, self.section, self.cfg_name = problems, section, cfg_name
         self.values = dict(defaults)
         self.values.update(values)
 
@@ -126,22 +127,22 @@ class _Checker:
     def expect(self, key, want, why=None):
         got = self.get(key)
         if got != want:
-            raise ConvertError(f"{self.where}: {self.field(key)} is {json.dumps(got)}, the "
-                               f"{self.cfg_name} config needs {json.dumps(want)}"
-                               + (f" ({why})" if why else ""))
+            self.problems.append(f"{self.field(key)} is {json.dumps(got)}, the {self.cfg_name} "
+                                 f"config needs {json.dumps(want)}" + (f" ({why})" if why else ""))
 
     def number(self, key, lo, hi, integer=False):
         got = self.get(key)
         ok = isinstance(got, int) if integer else isinstance(got, (int, float))
         if isinstance(got, bool) or not ok or not lo <= got <= hi:
-            raise ConvertError(f"{self.where}: {self.field(key)} is {json.dumps(got)}, the "
-                               f"runtime accepts {'an integer' if integer else 'a number'} in "
-                               f"[{lo:g}, {hi:g}]")
+            self.problems.append(f"{self.field(key)} is {json.dumps(got)}, the runtime accepts "
+                                 f"{'an integer' if integer else 'a number'} in "
+                                 f"[{lo:g}, {hi:g}]")
+            return lo
         return got
 
 
-def check_vision(where, section, values, cfg, found):
-    c = _Checker(where, section, values, CLIP_VISION_DEFAULTS, cfg.name)
+def check_vision(problems, section, values, cfg, found):
+    c = _Checker(problems, section, values, CLIP_VISION_DEFAULTS, cfg.name)
     c.expect("hidden_size", cfg.vision_dim)
     c.expect("intermediate_size", cfg.vision_mlp_dim)
     c.expect("num_hidden_layers", cfg.vision_tower_layers)
@@ -152,8 +153,8 @@ def check_vision(where, section, values, cfg, found):
     found["vision_norm_eps"] = float(c.number("layer_norm_eps", *EPS_RANGE))
 
 
-def check_llama(where, section, values, cfg, found):
-    c = _Checker(where, section, values, LLAMA_DEFAULTS, cfg.name)
+def check_llama(problems, section, values, cfg, found):
+    c = _Checker(problems, section, values, LLAMA_DEFAULTS, cfg.name)
     c.expect("hidden_size", cfg.llm_dim)
     c.expect("intermediate_size", cfg.llm_ffn_dim)
     c.expect("num_hidden_layers", cfg.llm_layers)
@@ -166,31 +167,31 @@ def check_llama(where, section, values, cfg, found):
     scaling = c.get("rope_scaling")
     kind = scaling.get("rope_type", scaling.get("type")) if isinstance(scaling, dict) else None
     if scaling is not None and kind != "default":
-        raise ConvertError(f"{where}: {c.field('rope_scaling')} is {json.dumps(scaling)}; the "
-                           "runtime implements plain RoPE only (rope_scaling null)")
+        problems.append(f"{c.field('rope_scaling')} is {json.dumps(scaling)}, the runtime "
+                        "implements plain RoPE only (rope_scaling null)")
     found["rms_norm_eps"] = float(c.number("rms_norm_eps", *EPS_RANGE))
     found["rope_theta"] = float(c.number("rope_theta", *THETA_RANGE))
     found["llm_max_positions"] = int(c.number("max_position_embeddings", *POSITIONS_RANGE,
                                               integer=True))
 
 
-def check_llava(where, values, cfg, found):
+def check_llava(problems, values, cfg, found):
     """llava-hf (LlavaForConditionalGeneration: vision_config, text_config) or the original
     LLaVA (LlavaLlamaForCausalLM: LLaMA fields plus mm_*)."""
     def expect(key, want, why):
         got = values.get(key, want)
         if got != want:
-            raise ConvertError(f"{where}: {key} is {json.dumps(got)}, the runtime needs "
-                               f"{json.dumps(want)} ({why})")
+            problems.append(f"{key} is {json.dumps(got)}, the runtime needs {json.dumps(want)} "
+                            f"({why})")
     layer_why = "the visual features are the second-to-last CLIP block's output"
     if "text_config" in values or "vision_config" in values or values.get("model_type") == "llava":
-        check_vision(where, "vision_config.", values.get("vision_config") or {}, cfg, found)
-        check_llama(where, "text_config.", values.get("text_config") or {}, cfg, found)
+        check_vision(problems, "vision_config.", values.get("vision_config") or {}, cfg, found)
+        check_llama(problems, "text_config.", values.get("text_config") or {}, cfg, found)
         expect("vision_feature_layer", -2, layer_why)
         expect("vision_feature_select_strategy", "default", "the class token is dropped")
         expect("projector_hidden_act", "gelu", "the projector is linear, gelu, linear")
     else:
-        check_llama(where, "", values, cfg, found)
+        check_llama(problems, "", values, cfg, found)
         expect("mm_vision_select_layer", -2, layer_why)
         expect("mm_vision_select_feature", "patch", "the class token is dropped")
         expect("mm_projector_type", "mlp2x_gelu", "the projector is linear, gelu, linear")
@@ -252,14 +253,18 @@ def check_configs(cfg, inputs):
             configs[kind].append(pre)
         if c is None:
             continue
+        problems = []
         if kind == "clip":
             vision = c.get("vision_config") if isinstance(c.get("vision_config"), dict) else c
-            check_vision(where, "vision_config." if vision is not c else "", vision, cfg, found)
+            check_vision(problems, "vision_config." if vision is not c else "", vision, cfg,
+                         found)
         elif kind == "llm":
             text = c.get("text_config") if isinstance(c.get("text_config"), dict) else c
-            check_llama(where, "text_config." if text is not c else "", text, cfg, found)
+            check_llama(problems, "text_config." if text is not c else "", text, cfg, found)
         else:
-            check_llava(where, c, cfg, found)
+            check_llava(problems, c, cfg, found)
+        if problems:
+            raise ConvertError(f"{where}: " + "; ".join(problems))
     return dataclasses.replace(cfg, **found), configs
 
 
