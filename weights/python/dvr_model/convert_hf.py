@@ -301,7 +301,8 @@ def revision_of(folder, config):
 
 
 def input_files(path, opened):
-    """Every file an input was read from: index json, shards, config.json."""
+    """The checkpoint files an input was read from: index json and shards (the caller adds
+    the configs)."""
     files = [f.path for f in opened]
     if os.path.isdir(path):
         files += [os.path.join(path, n) for n in sorted(os.listdir(path))
