@@ -426,6 +426,10 @@ class ConvertHf(unittest.TestCase):
             f.truncate(size - 100)
         self.assert_refused(r"model\.safetensors: truncated: tensor '.*' ends at byte",
                             "--clip", clip, "--llm", self.vicuna("v9"))
+        with open(path, "r+b") as f:
+            f.truncate(100)  # inside the JSON header
+        self.assert_refused(r"model\.safetensors: truncated: header length \d+ does not fit "
+                            r"the file's 100 bytes", "--clip", clip, "--llm", self.vicuna("v9b"))
 
     def test_a_misspelt_tensor_is_listed_unused_and_hinted(self):
         t = self.part("vision_model.")

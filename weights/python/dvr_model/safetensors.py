@@ -102,8 +102,10 @@ class SafetensorsFile:
         if kind:
             self._fail(f"{kind}, not safetensors; {CONVERT_FIRST}")
         (n,) = struct.unpack_from("<Q", self._map, 0)
-        if n > MAX_HEADER_BYTES or 8 + n > size:
-            self._fail(f"header length {n} does not fit the file's {size} bytes")
+        if n > MAX_HEADER_BYTES:
+            self._fail(f"header length {n} is more than {MAX_HEADER_BYTES} bytes: not safetensors")
+        if 8 + n > size:
+            self._fail(f"truncated: header length {n} does not fit the file's {size} bytes")
         try:
             header = json.loads(bytes(self._map[8:8 + n]).decode("utf-8"))
         except (UnicodeDecodeError, json.JSONDecodeError) as e:
