@@ -13,6 +13,10 @@ endif()
 option(DVR_BUILD_TESTS "Build the GoogleTest suites" ON)
 option(DVR_BUILD_BENCH "Build the Google Benchmark suites" ON)
 option(DVR_WITH_ONEDNN "Link oneDNN for the fast profile and side-by-side benchmarks" ON)
+# libFuzzer targets (tests/fuzz); clang only. The code outside kernels/ is then compiled with
+# coverage instrumentation (-fsanitize=fuzzer-no-link), so that the test suite and the fuzz
+# targets share one build (the x86-asan preset).
+option(DVR_BUILD_FUZZERS "Build the libFuzzer targets (clang only)" OFF)
 # Kernels and their tests only: needs nothing but the compiler, OpenMP and GoogleTest's sources.
 option(DVR_KERNELS_ONLY "Build only kernels/ and the kernel tests" OFF)
 if(DVR_KERNELS_ONLY)
@@ -21,10 +25,18 @@ if(DVR_KERNELS_ONLY)
 endif()
 
 include(cmake/dvr.cmake)
+if(DVR_BUILD_FUZZERS AND NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+  message(FATAL_ERROR "DVR_BUILD_FUZZERS needs clang (libFuzzer); configure with the x86-asan preset")
+endif()
 dvr_detect_target_arch()
 dvr_find_dependencies()
 
 add_subdirectory(kernels)
+# Coverage for the fuzzers from here on: the file, scene and command-line code they feed. The
+# kernels see no fuzz input, and instrumenting them would double their (sanitizer) compile time.
+if(DVR_BUILD_FUZZERS)
+  add_compile_options(-fsanitize=fuzzer-no-link)
+endif()
 if(NOT DVR_KERNELS_ONLY)
   add_subdirectory(weights)
   add_subdirectory(graph)

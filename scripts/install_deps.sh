@@ -14,6 +14,9 @@ PACKAGES=(
   # native and cross toolchains, build tools, the test emulator
   g++ make cmake ninja-build binutils
   g++-aarch64-linux-gnu qemu-user
+  # the sanitizer and fuzzing build (x86-asan): clang, its sanitizer runtimes and libFuzzer
+  # (only recommended by clang, so named), and clang's OpenMP runtime
+  clang libclang-rt-14-dev libomp-dev
   # libraries (the aarch64 build takes their arm64 builds from the sysroot)
   libeigen3-dev
   libopencv-core-dev libopencv-imgproc-dev libopencv-imgcodecs-dev
@@ -72,9 +75,11 @@ else
 fi
 
 # What the build and the tests call, checked by name so that a failure says what is missing.
-for tool in g++ make cmake ninja aarch64-linux-gnu-g++ qemu-aarch64 readelf dpkg-deb; do
+for tool in g++ clang++ make cmake ninja aarch64-linux-gnu-g++ qemu-aarch64 readelf dpkg-deb; do
   command -v "$tool" >/dev/null || die "'$tool' is not on PATH after installing the packages"
 done
+[[ -f $(clang++ -print-file-name=libclang_rt.fuzzer-x86_64.a) ]] ||
+  die "clang's libFuzzer runtime is missing (libclang-rt-14-dev)"
 [[ -f /usr/src/googletest/CMakeLists.txt ]] || die "GoogleTest sources missing in /usr/src/googletest"
 [[ -f /usr/include/oneapi/dnnl/dnnl.hpp ]] || die "oneDNN headers missing (libdnnl-dev)"
 [[ -f /usr/include/opencv4/opencv2/imgcodecs.hpp ]] || die "OpenCV headers missing"
