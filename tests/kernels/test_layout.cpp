@@ -33,12 +33,10 @@ TEST(Concat, RowsAreThePartsInOrderForAnyThreadCount) {
     ConcatArgs a;
     a.outer = c.outer;
     a.parts = static_cast<int32_t>(c.bytes.size());
-    int64_t row = 0;
     for (size_t i = 0; i < c.bytes.size(); ++i) {
       parts.push_back(bytes_from(static_cast<size_t>(c.outer * c.bytes[i]), unsigned(i + 1)));
       a.src[i] = parts.back().data();
       a.bytes[i] = c.bytes[i];
-      row += c.bytes[i];
     }
     std::vector<unsigned char> want;
     for (int64_t o = 0; o < c.outer; ++o)

@@ -60,7 +60,10 @@ uint32_t bits_of(float f) {
 
 uint16_t hardware_fp16(float f) {
 #if defined(__x86_64__)
-  return static_cast<uint16_t>(_cvtss_sh(f, _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC));
+  // _mm_cvtps_ph rather than _cvtss_sh: clang's _cvtss_sh is a macro with a compound literal,
+  // which -Wpedantic rejects.
+  const __m128i h = _mm_cvtps_ph(_mm_set_ss(f), _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
+  return static_cast<uint16_t>(_mm_extract_epi16(h, 0));
 #else
   const float16x4_t h = vcvt_f16_f32(vdupq_n_f32(f));
   return vget_lane_u16(vreinterpret_u16_f16(h), 0);
