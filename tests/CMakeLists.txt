@@ -194,3 +194,8 @@ if(NOT DVR_KERNELS_ONLY)
                          ENVIRONMENT PYTHONPATH=${PROJECT_SOURCE_DIR}/weights/python)
   endif()
 endif()
+
+# libFuzzer targets (DVR_BUILD_FUZZERS, the x86-asan preset); scripts/test.sh runs them.
+if(DVR_BUILD_FUZZERS AND NOT DVR_KERNELS_ONLY)
+  add_subdirectory(fuzz)
+endif()
