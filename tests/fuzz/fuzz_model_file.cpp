@@ -4,8 +4,17 @@
 // every tensor through the lookups, with its first and last byte read so that AddressSanitizer
 // checks each view lies inside the mapping. dvr::Error is the expected outcome of bad input;
 // anything else (a crash, another exception, a leak) is a finding.
+//
+// The reader maps the file, and AddressSanitizer cannot see a read past the end of a mapping that
+// stays inside its last page. So this target replaces mmap and munmap: a mapping of the fuzz
+// input is a heap copy of exactly the file's size instead, and a read one byte past the file is
+// a heap-buffer-overflow report. Every other mapping goes to the kernel unchanged.
 #include <sys/mman.h>
+#include <sys/stat.h>
+#include <sys/syscall.h>
 #include <unistd.h>
+
+#include <cerrno>
 
 #include <cstddef>
 #include <cstdint>
@@ -17,6 +26,17 @@
 
 namespace {
 
+struct stat g_input_stat;  // the memfd holding the input; valid once g_input_fd >= 0
+int g_input_fd = -1;
+void* g_copy = nullptr;  // the one live copy (the reader maps one file at a time)
+size_t g_copy_size = 0;
+
+bool is_input(int fd) {
+  struct stat st;
+  return g_input_fd >= 0 && fstat(fd, &st) == 0 && st.st_ino == g_input_stat.st_ino &&
+         st.st_dev == g_input_stat.st_dev;
+}
+
 // One in-memory file for the whole run: no disk traffic, and the reader still maps a real file.
 struct MemFile {
   int fd = -1;
@@ -25,6 +45,8 @@ struct MemFile {
     fd = memfd_create("fuzz_model_file", MFD_CLOEXEC);
     if (fd < 0) std::abort();
     path = "/proc/self/fd/" + std::to_string(fd);
+    if (fstat(fd, &g_input_stat) != 0) std::abort();
+    g_input_fd = fd;
   }
   void set(const uint8_t* data, size_t size) const {
     if (ftruncate(fd, 0) != 0) std::abort();
@@ -80,9 +102,47 @@ void exercise(const dvr::ModelFile& m) {
 
 }  // namespace
 
+extern "C" {
+void* mmap(void* addr, size_t len, int prot, int flags, int fd, off_t off) {
+  if (fd < 0 || (flags & MAP_ANONYMOUS) || !is_input(fd)) {
+    return reinterpret_cast<void*>(syscall(SYS_mmap, addr, len, prot, flags, fd, off));
+  }
+  if (len == 0 || off != 0 || g_copy != nullptr) {
+    errno = EINVAL;
+    return MAP_FAILED;
+  }
+  // Page-aligned like a mapping; the sanitizer still poisons everything after `len` bytes.
+  if (posix_memalign(&g_copy, 4096, len) != 0) {
+    g_copy = nullptr;
+    errno = ENOMEM;
+    return MAP_FAILED;
+  }
+  size_t done = 0;
+  while (done < len) {
+    const ssize_t n = pread(fd, static_cast<char*>(g_copy) + done, len - done, static_cast<off_t>(done));
+    if (n <= 0) break;  // past the end of the file: a real mapping would fault there too
+    done += static_cast<size_t>(n);
+  }
+  g_copy_size = len;
+  return g_copy;
+}
+
+int munmap(void* addr, size_t len) {
+  if (addr != nullptr && addr == g_copy) {
+    if (len != g_copy_size) std::abort();  // the reader unmaps what it mapped
+    std::free(g_copy);
+    g_copy = nullptr;
+    return 0;
+  }
+  return static_cast<int>(syscall(SYS_munmap, addr, len));
+}
+}
+
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   static const MemFile file;
   file.set(data, size);
+  // A copy left over means the reader did not unmap the last file: a leak of the mapping.
+  if (g_copy != nullptr) std::abort();
   for (const bool verify : {true, false}) {
     dvr::OpenOptions opt;
     opt.verify_checksums = verify;
