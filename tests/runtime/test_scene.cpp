@@ -764,8 +764,9 @@ TEST_F(SceneTest, MalformedImagesRefusedWithoutLibraryMessages) {
       {"cameras/CAM_F0.jpg", jpg.substr(0, jpg.size() - 2) + "\x12\x34\xFF\xD9"},
       {"cameras/CAM_F0.jpg", jpg.substr(0, jpeg_scan_data(jpg) + 20) + jpg.substr(jpeg_scan_data(jpg) + 120)},
   };
-  for (const auto& [rel, bytes] : cases) {
-    write(rel, bytes);
+  for (const auto& c : cases) {
+    const std::string& rel = c.first;  // a named reference: lambdas cannot capture a binding
+    write(rel, c.second);
     const std::string err = stderr_of([&] { error_of([&] { camera(rel); }); });
     EXPECT_EQ(err, "") << rel;
   }
