@@ -257,7 +257,13 @@ std::unique_ptr<Step> bind_choose(const BindContext& c) {
   a.all_dropped = static_cast<int32_t*>(c.out[4]);
   a.topk_index = static_cast<int32_t*>(c.out[5]);
   a.status = static_cast<int32_t*>(c.out[6]);
+  a.eligible = static_cast<uint8_t*>(c.scratch);
   return kernel_step(c.kernels.choose_candidate, a);
+}
+
+// One byte per candidate, on the one thread that chooses.
+uint64_t scratch_choose(const Node& n, const Graph& g, int) {
+  return static_cast<uint64_t>(g.tensor(n.inputs[0]).numel());
 }
 
 }  // namespace
@@ -271,8 +277,10 @@ void register_planning_ops(std::vector<OpDef>& ops) {
       make_op("scorer_combine", infer_combine, cost_combine, {"scorer_combine"}, bind_combine));
   ops.push_back(
       make_op("projection_filter", infer_filter, cost_filter, {"projection_filter"}, bind_filter));
-  ops.push_back(
-      make_op("choose_candidate", infer_choose, cost_choose, {"choose_candidate"}, bind_choose));
+  OpDef choose =
+      make_op("choose_candidate", infer_choose, cost_choose, {"choose_candidate"}, bind_choose);
+  choose.scratch_bytes = scratch_choose;
+  ops.push_back(choose);
 }
 
 }  // namespace dvr

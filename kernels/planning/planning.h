@@ -136,6 +136,7 @@ struct ChooseCandidateArgs {
                                    // every valid one is considered)
   int32_t* topk_index = nullptr;   // [topk], best first; -1 past the number of candidates
   int32_t* status = nullptr;       // [3]: ChoiceStatus, valid candidates, informative candidates
+  uint8_t* eligible = nullptr;     // scratch [candidates]: each candidate's validity is judged once
 };
 
 using WaypointPoolFn = void (*)(const WaypointPoolArgs& args, ThreadSlice ts);

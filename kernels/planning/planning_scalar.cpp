@@ -133,12 +133,15 @@ void choose_candidate_scalar(const ChooseCandidateArgs& a, ThreadSlice ts) {
   int32_t kept = 0, valid = 0, informative = 0;
   for (int64_t i = 0; i < a.candidates; ++i) {
     const bool v = valid_candidate(a, i);
+    a.eligible[i] = v ? 1 : 0;
     valid += v ? 1 : 0;
     kept += v && a.keep[i] ? 1 : 0;
     informative += a.informative && a.informative[i] ? 1 : 0;
   }
   const bool all_dropped = kept == 0 && valid > 0;
-  auto eligible = [&](int64_t i) { return (all_dropped || a.keep[i] != 0) && valid_candidate(a, i); };
+  if (!all_dropped)
+    for (int64_t i = 0; i < a.candidates; ++i) a.eligible[i] = a.eligible[i] && a.keep[i] ? 1 : 0;
+  auto eligible = [&](int64_t i) { return a.eligible[i] != 0; };
   int64_t best = -1;
   for (int64_t i = 0; i < a.candidates; ++i) {
     if (eligible(i) && (best < 0 || beats(a.rank[i], a.rank[best]))) best = i;

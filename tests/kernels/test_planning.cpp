@@ -325,6 +325,8 @@ Choice choose(const std::vector<float>& rank, const std::vector<uint8_t>& keep, 
   a.all_dropped = &c.all_dropped;
   a.topk_index = c.topk.data();
   a.status = c.status;
+  std::vector<uint8_t> scratch(static_cast<size_t>(V), 7);
+  a.eligible = scratch.data();
   for (int ith = 0; ith < 2; ++ith) choose_candidate_scalar(a, {ith, 2});
   return c;
 }
