@@ -138,8 +138,7 @@ std::unique_ptr<Planner> Planner::create(const std::string& path, const PlannerO
 }
 
 void Planner::bind_checked_inputs() {
-  const std::vector<std::string> names = cycle_->input_names();
-  if (std::find(names.begin(), names.end(), "ego_status") == names.end()) return;
+  if (!cycle_->has_input("ego_status")) return;
   TensorRef ego = cycle_->input("ego_status");
   if (ego.numel() != kEgoStatusValues)
     throw Error("planner: the plan's ego_status has " + std::to_string(ego.numel()) +

@@ -18,11 +18,6 @@ const T* out_ptr(const Session& s, const std::string& name) {
   return static_cast<const T*>(s.output(name).data);
 }
 
-bool has_output(const Session& s, const char* name) {
-  const int t = s.plan().graph().find_tensor(name);
-  return t >= 0 && s.plan().graph().tensor(t).role == TensorRole::output;
-}
-
 void fail(PlanningResult* r, CycleStatus status, const std::string& reason) {
   if (!r->ok()) return;  // the first cause stays
   r->status = status;
@@ -95,7 +90,7 @@ PlanningResult read_planning_result(const Session& s) {
   r.candidates = static_cast<int>(V);
   r.arbiter_reason = "no VLA trajectory available: the E2E choice is returned";
   r.e2e_score = r.chosen_score;
-  if (has_output(s, "choice.status")) {
+  if (s.has_output("choice.status")) {
     const int32_t* st = out_ptr<int32_t>(s, "choice.status");
     r.valid = st[1];
     r.informative = st[2];

@@ -112,17 +112,23 @@ TensorRef Session::ref(int t) const {
 }
 
 TensorRef Session::input(const std::string& name) {
-  const int t = plan().graph().find_tensor(name);
-  if (t < 0 || plan_->graph().tensor(t).role != TensorRole::input)
-    throw Error("session: the model has no input '" + name + "'");
-  return ref(t);
+  if (!has_input(name)) throw Error("session: the model has no input '" + name + "'");
+  return ref(plan_->graph().find_tensor(name));
 }
 
 TensorRef Session::output(const std::string& name) const {
+  if (!has_output(name)) throw Error("session: the model has no output '" + name + "'");
+  return ref(plan_->graph().find_tensor(name));
+}
+
+bool Session::has_input(const std::string& name) const {
   const int t = plan().graph().find_tensor(name);
-  if (t < 0 || plan_->graph().tensor(t).role != TensorRole::output)
-    throw Error("session: the model has no output '" + name + "'");
-  return ref(t);
+  return t >= 0 && plan_->graph().tensor(t).role == TensorRole::input;
+}
+
+bool Session::has_output(const std::string& name) const {
+  const int t = plan().graph().find_tensor(name);
+  return t >= 0 && plan_->graph().tensor(t).role == TensorRole::output;
 }
 
 std::vector<std::string> Session::input_names() const {

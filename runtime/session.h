@@ -68,6 +68,8 @@ class Session {
   TensorRef output(const std::string& name) const;
   std::vector<std::string> input_names() const;
   std::vector<std::string> output_names() const;
+  bool has_input(const std::string& name) const;
+  bool has_output(const std::string& name) const;
 
   // One cycle over the compiled plan on the session's threads. No heap allocation.
   void run();

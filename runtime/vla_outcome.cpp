@@ -11,11 +11,6 @@ namespace dvr {
 
 namespace {
 
-bool has_output(const Session& s, const char* name) {
-  const int t = s.plan().graph().find_tensor(name);
-  return t >= 0 && s.plan().graph().tensor(t).role == TensorRole::output;
-}
-
 std::vector<std::array<float, 3>> poses_of(const float* v, int64_t poses) {
   std::vector<std::array<float, 3>> out;
   for (int64_t p = 0; p < poses; ++p) out.push_back({v[3 * p], v[3 * p + 1], v[3 * p + 2]});
@@ -59,17 +54,17 @@ std::string arbiter_text(ArbiterReason reason, float vla, float e2e) {
 }  // namespace
 
 void read_vla_outcome(const Session& s, PlanningResult* r) {
-  if (has_output(s, "vla.command")) {
+  if (s.has_output("vla.command")) {
     const int32_t c = *static_cast<const int32_t*>(s.output("vla.command").data);
     r->vla.command = kNavigationCommandNames[std::clamp(c, 0, kNavigationCommands - 1)];
   }
-  if (has_output(s, "vla.trajectory")) {
+  if (s.has_output("vla.trajectory")) {
     const TensorRef t = s.output("vla.trajectory");
     r->vla.trajectory = poses_of(t.f32(), t.numel() / 3);
     r->vla.available = true;
   }
-  if (!has_output(s, "arbiter.decision")) {
-    if (r->vla.available && !has_output(s, "choice.index")) {
+  if (!s.has_output("arbiter.decision")) {
+    if (r->vla.available && !s.has_output("choice.index")) {
       r->source = "vla";
       r->trajectory = r->vla.trajectory;
       r->arbiter_reason = "the file has no E2E branch: the VLA trajectory is returned unscored";
