@@ -99,7 +99,6 @@ Hyper read_hyper(const ModelFile& m) {
   for (int c = 0; c < 3; ++c) {
     h.mean[c] = mean[c];
     h.stddev[c] = stddev[c];
-    if (!(stddev[c] > 0)) bad(h, "diffvla_pp.e2e.image_std must be positive");
   }
   h.d = geti("dim", 8, 1 << 14);
   h.stem_channels = geta("backbone.stem_channels", 0, 1, kMaxDim);

@@ -99,7 +99,6 @@ VlaHyper read_vla_hyper(const ModelFile& m) {
   for (int c = 0; c < 3; ++c) {
     h.mean[c] = mean[static_cast<size_t>(c)];
     h.stddev[c] = stddev[static_cast<size_t>(c)];
-    if (!(h.stddev[c] > 0)) bad(h.path, k + "image_std must be positive");
   }
   h.patch = geti("vision.patch_size", 1, 1024);
   if (h.S < h.patch) bad(h.path, "the input is smaller than one patch");
