@@ -22,13 +22,13 @@ file's SHA-256 is recorded under diffvla_pp.provenance.*.
 
 import dataclasses
 import difflib
-import hashlib
 import json
 import os
 import re
 import sys
 
 from dvr_model import export_vla, safetensors
+from dvr_model.golden import file_digest
 from dvr_model.reference.vla_config import vla_config
 from dvr_model.vla_weights import ArrayWeights, SeededWeights, param_specs
 
@@ -94,11 +94,8 @@ def config_folder(path):
     return path if os.path.isdir(path) else os.path.dirname(os.path.abspath(path))
 
 
-def read_config(path):
-    """(config.json path, its object) of the folder holding an input, or (None, None)."""
-    where = os.path.join(config_folder(path), "config.json")
-    if not os.path.isfile(where):
-        return None, None
+def read_json_object(where):
+    """The JSON object in the file `where`; a ConvertError naming it otherwise."""
     try:
         with open(where, encoding="utf-8") as f:
             c = json.load(f)
@@ -106,7 +103,15 @@ def read_config(path):
         raise ConvertError(f"{where}: not JSON: {e}") from None
     if not isinstance(c, dict):
         raise ConvertError(f"{where}: not a JSON object")
-    return where, c
+    return c
+
+
+def read_config(path):
+    """(config.json path, its object) of the folder holding an input, or (None, None)."""
+    where = os.path.join(config_folder(path), "config.json")
+    if not os.path.isfile(where):
+        return None, None
+    return where, read_json_object(where)
 
 
 class _Checker:
@@ -242,14 +247,7 @@ def check_configs(cfg, inputs):
         configs[kind] = [where] if where else []
         pre = os.path.join(config_folder(path), "preprocessor_config.json")
         if kind in ("clip", "llava") and os.path.isfile(pre):
-            try:
-                with open(pre, encoding="utf-8") as f:
-                    pc = json.load(f)
-            except (UnicodeDecodeError, json.JSONDecodeError) as e:
-                raise ConvertError(f"{pre}: not JSON: {e}") from None
-            if not isinstance(pc, dict):
-                raise ConvertError(f"{pre}: not a JSON object")
-            check_preprocessor(pre, pc, cfg, found)
+            check_preprocessor(pre, read_json_object(pre), cfg, found)
             configs[kind].append(pre)
         if c is None:
             continue
@@ -270,14 +268,6 @@ def check_configs(cfg, inputs):
 
 # ----------------------------------------------------------------------------------------------
 # Provenance
-
-
-def sha256_file(path):
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 22), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def revision_of(folder, config):
@@ -386,12 +376,12 @@ def provenance_writer(provenance, tokenizer=None):
                 continue
             listed, revision = provenance[kind]
             w.set_string_array(f"{PROVENANCE_KEY}{kind}.files",
-                               [f"{os.path.basename(f)} sha256:{sha256_file(f)}" for f in listed])
+                               [f"{os.path.basename(f)} sha256:{file_digest(f)}" for f in listed])
             if revision:
                 w.set_string(f"{PROVENANCE_KEY}{kind}.revision", revision)
         if tokenizer:
             w.set_string_array(PROVENANCE_KEY + "tokenizer.files",
-                               [f"{os.path.basename(tokenizer)} sha256:{sha256_file(tokenizer)}"])
+                               [f"{os.path.basename(tokenizer)} sha256:{file_digest(tokenizer)}"])
     return write
 
 
