@@ -11,7 +11,6 @@ import os
 import shutil
 import subprocess
 import sys
-import time
 
 import numpy as np
 
@@ -168,9 +167,8 @@ for key, value in [(k + "bev.extent_m", float("inf")), (k + "bev.extent_m", 1e6)
                    (k + "image_mean", [0.5, float("inf"), 0.5]), (k + "filter.ground_z_m", -100.0),
                    ("diffvla_pp.vla.llm.rope_theta", 0.5), ("diffvla_pp.vla.llm.rms_norm_eps", -1e-5)]:
     edited = os.path.join(WORK, "hyper.dvr")
-    m = ModelFile(MODEL)
     if isinstance(value, list) and len(value) == 8:
-        value = value[:len(m.metadata[key])]
+        value = value[:len(src.metadata[key])]
     copy_model(MODEL, edited, meta={key: value})
     p = diffvla("plan", edited, expect=1)
     check(key in p.stderr, f"{key} = {value}: refused naming the key: {p.stderr.strip()[:300]}")
@@ -210,7 +208,6 @@ for args, needle in [(["--budget", "0"], "--budget"),
                      (["--vla", "async", "--threads", "2", "--vla-threads", "2"], "--vla-threads"),
                      (["--viz", os.path.join(WORK, "out.bmpx")], "--viz"),
                      (["--repeat", "0"], "--repeat")]:
-    t0 = time.monotonic()
     p = diffvla(*base, *args, expect=2)
     check(needle in p.stderr, f"{args}: message mentions {needle!r}: {p.stderr.strip()[:200]}")
     check("plan " not in p.stdout, f"{args}: refused before compiling")

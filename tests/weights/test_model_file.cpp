@@ -43,6 +43,16 @@ Bytes read_bytes(const std::string& path) {
   return Bytes((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
 }
 
+// The message of the dvr::Error `fn` throws, or "no error".
+std::string msg(const std::function<void()>& fn) {
+  try {
+    fn();
+  } catch (const Error& e) {
+    return std::string(e.what());
+  }
+  return std::string("no error");
+}
+
 void write_bytes(const std::string& path, const Bytes& b, size_t n) {
   std::ofstream f(path, std::ios::binary | std::ios::trunc);
   f.write(reinterpret_cast<const char*>(b.data()), static_cast<std::streamsize>(n));
@@ -412,14 +422,6 @@ TEST_F(ModelFileTest, ExpectTensorNamesTheMismatch) {
   auto mf = ModelFile::open(valid_path_);
   EXPECT_EQ(mf->expect_tensor("t.f32", DType::f32, {3, 5}).nbytes, 60u);
   EXPECT_EQ(mf->expect_tensor("t.q8", DType::u8, {4, 32}, "q8_0_x4").nbytes, 136u);
-  auto msg = [&](const std::function<void()>& fn) {
-    try {
-      fn();
-    } catch (const Error& e) {
-      return std::string(e.what());
-    }
-    return std::string("no error");
-  };
   const std::string d = msg([&] { mf->expect_tensor("t.f32", DType::f16, {3, 5}); });
   EXPECT_MSG(d, "tensor 't.f32' has dtype f32, expected f16");
   const std::string s = msg([&] { mf->expect_tensor("t.f32", DType::f32, {5, 3}); });
@@ -433,14 +435,6 @@ TEST_F(ModelFileTest, ExpectTensorNamesTheMismatch) {
 
 TEST_F(ModelFileTest, GettersNameMissingKeysAndWrongKinds) {
   auto mf = ModelFile::open(valid_path_);
-  auto msg = [&](const std::function<void()>& fn) {
-    try {
-      fn();
-    } catch (const Error& e) {
-      return std::string(e.what());
-    }
-    return std::string("no error");
-  };
   EXPECT_MSG(msg([&] { mf->get_int("diffvla_pp.nope"); }),
              "metadata key 'diffvla_pp.nope' is missing");
   EXPECT_MSG(msg([&] { mf->get_int("general.name"); }),
@@ -556,14 +550,6 @@ TEST_F(ModelFileTest, WriterIsDeterministicAndReplacesAtomically) {
 TEST(ModelWriter, RefusesWhatTheFormatCannotStore) {
   ModelWriter w;
   const float f[4] = {};
-  auto msg = [&](const std::function<void()>& fn) {
-    try {
-      fn();
-    } catch (const Error& e) {
-      return std::string(e.what());
-    }
-    return std::string("no error");
-  };
   EXPECT_MSG(msg([&] { w.add_tensor("a", DType::f32, {2, 3}, f, 16); }), "needs 6 x 4");
   EXPECT_MSG(msg([&] { w.add_tensor("a", DType::f32, {2}, f, 6, "panel"); }),
              "not a whole number of f32 elements");
@@ -1026,14 +1012,6 @@ TEST_F(ModelFileTest, NonFiniteFloatMetadataIsRefusedNamingTheKeyAndElement) {
   const std::string path = dir_ + "/nonfinite.dvr";
   w.write(path);
   auto mf = ModelFile::open(path);  // the getters check, not open
-  auto msg = [&](const std::function<void()>& fn) {
-    try {
-      fn();
-    } catch (const Error& e) {
-      return std::string(e.what());
-    }
-    return std::string("no error");
-  };
   EXPECT_MSG(msg([&] { mf->get_float("k.f32_inf"); }),
              path + ": metadata key 'k.f32_inf' is inf, not a finite f32 value");
   EXPECT_MSG(msg([&] { mf->get_float("k.f32_inf", 1.0); }), "'k.f32_inf' is inf");
