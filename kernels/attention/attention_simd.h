@@ -3,11 +3,11 @@
 // attention_avx2.cpp, attention_avx512.cpp and attention_neon.cpp (each with its own ISA flags;
 // T lives in an anonymous namespace there, so every instantiation stays inside its file).
 //
-// T provides: V, W (lanes), score tile shape kScoreRows x kScoreVecs, p V tile shape
-// kPvRows x kPvVecs, and load, store, zero, splat, fmadd(a, b, c) = a b + c, mul, add, max,
-// exp (kernels/math), lane_max (any order) and lane_halving_sum (lanes[j] += lanes[j + h] for
-// h = W/2 .. 1, j < h; returns lane 0). Each helper below performs, lane by lane, the canonical
-// order of attention.h; the arithmetic of a lane never depends on W or on the tile shapes.
+// T is the ISA's float traits (kernels/simd/vec_*.h: V, W, load, store, zero, splat, fmadd,
+// mul, add, sub, max, lane_max, lane_halving_sum) extended with the tile shapes (score tiles of
+// kScoreRows x kScoreVecs vectors, p V tiles of kPvRows x kPvVecs) and exp (math_simd.h). Each
+// helper below performs, lane by lane, the canonical order of attention.h; the arithmetic of a
+// lane never depends on W or on the tile shapes.
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
