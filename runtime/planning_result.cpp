@@ -7,6 +7,7 @@
 #include "graph/json.h"
 #include "kernels/core/error.h"
 #include "kernels/planning/planning.h"
+#include "runtime/latency.h"
 #include "runtime/session.h"
 
 namespace dvr {
@@ -148,8 +149,7 @@ std::vector<StageTime> stage_times(const Session& s, const std::vector<double>& 
   return out;
 }
 
-std::string planning_result_json(const Session& s, const PlanningResult& r,
-                                 const std::vector<StageTime>& stages, double cycle_ms) {
+std::string planning_result_json(const Session& s, const PlanningResult& r, const LatencySamples& latency) {
   const Plan& p = s.plan();
   JsonWriter j;
   auto traj = [&](const std::vector<std::array<float, 3>>& t) {
@@ -190,15 +190,14 @@ std::string planning_result_json(const Session& s, const PlanningResult& r,
   j.key("filter").begin_object().key("kept").value(r.kept).key("dropped").value(r.dropped);
   j.key("all_dropped").value(r.all_dropped).key("candidates").value(r.candidates);
   j.key("valid").value(r.valid).key("informative").value(r.informative).end_object();
-  j.key("latency_ms").begin_object().key("cycle").value(cycle_ms);
-  for (const StageTime& t : stages) j.key(t.stage).value(t.ms);
-  j.end_object();
+  write_latency_json(j, latency);
   j.key("memory").begin_object().key("arena_bytes").value(p.arena_bytes());
   j.key("arena_lower_bound_bytes").value(p.arena_lower_bound()).key("weight_bytes").value(p.weight_bytes());
   j.key("constant_bytes").value(p.constant_bytes()).key("budget_bytes").value(p.options().budget_bytes);
   j.end_object();
   j.key("level").value(level_name(p.options().level)).key("profile").value(profile_name(p.options().profile));
   j.key("threads").value(s.threads());
+  write_provenance_json(j, s);
   j.end_object();
   return j.str() + "\n";
 }

@@ -19,6 +19,8 @@ struct Candidate {
   bool kept = true;                  // survived the drivable-area filter
 };
 
+struct LatencySamples;
+
 struct StageTime {
   std::string stage;
   double ms = 0;
@@ -96,7 +98,8 @@ void write_arbiter_json(JsonWriter& j, const PlanningResult& r);
 // (preprocess, backbone, neck, encoder, agents, segmentation, planning, scorer, drivable, filter).
 std::vector<StageTime> stage_times(const Session& session, const std::vector<double>& node_ms);
 
-std::string planning_result_json(const Session& session, const PlanningResult& r,
-                                 const std::vector<StageTime>& stages, double cycle_ms);
+// The result as JSON, with the latency distributions of `latency` and the run's provenance
+// (runtime/latency.h).
+std::string planning_result_json(const Session& session, const PlanningResult& r, const LatencySamples& latency);
 
 }  // namespace dvr

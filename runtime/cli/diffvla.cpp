@@ -19,6 +19,7 @@
 #include "kernels/core/error.h"
 #include "runtime/cli/args.h"
 #include "runtime/cli/options.h"
+#include "runtime/latency.h"
 #include "runtime/model_gen.h"
 #include "runtime/planner.h"
 #include "runtime/planning_result.h"
@@ -38,6 +39,7 @@ const char* kUsage =
     "  run --model FILE [options]        compile, run and print results and timings\n"
     "      [--scene DIR] [--scene-mask]  the scene to plan from (DiffVLA++ models); use its drivable mask\n"
     "      [--repeat N] [--json OUT]     runs to time after a warm-up; write the result as JSON\n"
+    "      [--samples OUT.csv]           write every timed cycle's total and per-stage times (ms)\n"
     "      [--viz OUT.png]               BEV with the candidates and the camera view with the trajectory\n"
     "      [--vla MODE]                  VLA branch: every (default when the file has it), async or off\n"
     "      [--vla-every N]               async: start a VLA pass at most every N cycles (default 4)\n"
@@ -179,22 +181,44 @@ void fill_sample_inputs(Session& s) {
   }
 }
 
-// Runs `cycle(c)` for c = 0 .. repeat-1 (after one untimed cycle(-1) when `warm_up`), each one run
-// of the session `s`; returns the median of s's cycle times and fills the minimum and the mean
-// per-node times.
-double timed_runs(const Session& s, int repeat, bool warm_up, const std::function<void(int)>& cycle,
-                  std::vector<double>* node_mean_ms, double* min_ms) {
-  if (warm_up) cycle(-1);
-  std::vector<double> total_ms;
-  node_mean_ms->assign(s.plan().nodes().size(), 0.0);
+// Runs `cycle(c)` for c = 0 .. repeat-1, each one run of the session `s`, after one warm-up
+// cycle(-1) when `warm_up` (timed as the first cycle after compile); returns every cycle's time and
+// its stages' times, and fills each node's median time when `node_median_ms` is given.
+LatencySamples timed_runs(const Session& s, int repeat, bool warm_up, const std::function<void(int)>& cycle,
+                          std::vector<double>* node_median_ms = nullptr) {
+  LatencySamples out;
+  if (warm_up) {
+    cycle(-1);
+    out.first_cycle_ms = s.last_run_ms();
+  }
+  std::vector<std::vector<double>> per_node(s.plan().nodes().size());
   for (int r = 0; r < repeat; ++r) {
     cycle(r);
-    total_ms.push_back(s.last_run_ms());
-    for (size_t i = 0; i < node_mean_ms->size(); ++i) (*node_mean_ms)[i] += s.node_ms()[i] / repeat;
+    if (r == 0 && !warm_up) out.first_cycle_ms = s.last_run_ms();
+    out.add(s.last_run_ms(), stage_times(s, s.node_ms()));
+    for (size_t i = 0; i < per_node.size(); ++i) per_node[i].push_back(s.node_ms()[i]);
   }
-  std::sort(total_ms.begin(), total_ms.end());
-  *min_ms = total_ms.front();
-  return total_ms[total_ms.size() / 2];
+  if (node_median_ms) {
+    node_median_ms->clear();
+    for (const std::vector<double>& v : per_node) node_median_ms->push_back(distribution(v).median);
+  }
+  return out;
+}
+
+void print_distribution_row(const char* name, const Distribution& d) {
+  std::printf("  %-14s %9.3f %9.3f %9.3f %9.3f %9.3f %9.3f\n", name, d.min, d.median, d.p90, d.p99, d.p999, d.max);
+}
+
+// The latency table: the cycle and each stage, min / median / p90 / p99 / p99.9 / max (ms).
+void print_latency(const LatencySamples& l, const char* what) {
+  const Distribution c = l.cycle();
+  std::printf("\nlatency over %" PRId64 " %s (ms; nearest-rank percentiles):\n", c.samples, what);
+  std::printf("  %-14s %9s %9s %9s %9s %9s %9s\n", "", "min", "median", "p90", "p99", "p99.9", "max");
+  print_distribution_row("cycle", c);
+  for (size_t k = 0; k < l.stages.size(); ++k) print_distribution_row(l.stages[k].c_str(), l.stage(k));
+  if (l.first_cycle_ms >= 0)
+    std::printf("  first cycle after compile %.3f ms (%.2f x the median)\n", l.first_cycle_ms,
+                c.median > 0 ? l.first_cycle_ms / c.median : 0.0);
 }
 
 void print_plan_summary(const Session& s, const SessionOptions& so, const std::string& model) {
@@ -304,11 +328,8 @@ int run_scene(const Args& a, SessionOptions so, int repeat) {
                   u.pass_running ? ", a pass is running" : "");
     };
   }
-  std::vector<double> node_ms;
-  double min_ms = 0;
-  const double median = timed_runs(s, repeat, /*warm_up=*/!async, cycle, &node_ms, &min_ms);
+  const LatencySamples latency = timed_runs(s, repeat, /*warm_up=*/!async, cycle);
   const PlanningResult r = planner->read_result();
-  const std::vector<StageTime> stages = stage_times(s, node_ms);
 
   if (!r.ok())
     std::printf("\ncycle     FAILED (%s): %s\n", cycle_status_name(r.status), r.status_reason.c_str());
@@ -339,13 +360,14 @@ int run_scene(const Args& a, SessionOptions so, int repeat) {
       std::printf("  %s\n", c.kept ? "yes" : "no");
     }
   }
-  std::printf("\nlatency over %d %s: median %.3f ms, min %.3f ms per cycle (mean per stage:", repeat,
-              async ? "cycles (the VLA pass runs beside them)" : "runs", median, min_ms);
-  for (const StageTime& t : stages) std::printf(" %s %.3f", t.stage.c_str(), t.ms);
-  std::printf(")\n");
+  print_latency(latency, async ? "cycles (the VLA pass runs beside them)" : "timed runs after a warm-up");
   if (a.has("json")) {
-    write_text(a.get("json"), planning_result_json(s, r, stages, median));
+    write_text(a.get("json"), planning_result_json(s, r, latency));
     std::printf("wrote %s\n", a.get("json").c_str());
+  }
+  if (a.has("samples")) {
+    write_text(a.get("samples"), latency.csv());
+    std::printf("wrote %s\n", a.get("samples").c_str());
   }
   if (a.has("viz") && r.ok()) {
     write_visualization(a.get("viz"), s, scene, r);
@@ -365,8 +387,8 @@ int run_synthetic(const Args& a, SessionOptions so, int repeat) {
   print_plan_summary(*s, so, a.get("model"));
   fill_sample_inputs(*s);
   std::vector<double> node_ms;
-  double min_ms = 0;
-  const double median = timed_runs(*s, repeat, /*warm_up=*/true, [&](int) { s->run(); }, &node_ms, &min_ms);
+  const LatencySamples latency = timed_runs(*s, repeat, /*warm_up=*/true, [&](int) { s->run(); }, &node_ms);
+  const double median = latency.cycle().median;
 
   JsonWriter j;
   j.begin_object().key("model").value(a.get("model")).key("level").value(level_name(p.options().level));
@@ -390,21 +412,28 @@ int run_synthetic(const Args& a, SessionOptions so, int repeat) {
     j.key("mean").value(sum / static_cast<double>(o.numel())).end_object();
   }
   j.end_array();
-  std::printf("\ntimings over %d runs: median %.3f ms, min %.3f ms (%.2f GFLOP/s at the median)\n", repeat,
-              median, min_ms, p.total_flops() / (median * 1e6));
-  std::printf("  %-28s %-10s %10s %10s  %s\n", "node", "op", "mean ms", "GFLOP/s", "kernel");
-  j.key("median_ms").value(median).key("nodes").begin_array();
+  print_latency(latency, "timed runs after a warm-up");
+  std::printf("  %.2f GFLOP/s at the median\n\n", p.total_flops() / (median * 1e6));
+  std::printf("  %-28s %-10s %10s %10s  %s\n", "node", "op", "median ms", "GFLOP/s", "kernel");
+  write_latency_json(j, latency);
+  j.key("nodes").begin_array();
   for (size_t i = 0; i < node_ms.size(); ++i) {
     const Node& n = p.graph().nodes()[i];
     std::printf("  %-28.28s %-10.10s %10.4f %10.2f  %s\n", n.name.c_str(), n.op.c_str(), node_ms[i],
                 node_ms[i] > 0 ? p.nodes()[i].cost.flops / (node_ms[i] * 1e6) : 0.0,
                 p.nodes()[i].variants.empty() ? "-" : p.nodes()[i].variants[0].c_str());
-    j.begin_object().key("name").value(n.name).key("mean_ms").value(node_ms[i]).end_object();
+    j.begin_object().key("name").value(n.name).key("median_ms").value(node_ms[i]).end_object();
   }
-  j.end_array().end_object();
+  j.end_array();
+  write_provenance_json(j, *s);
+  j.end_object();
   if (a.has("json")) {
     write_text(a.get("json"), j.str() + "\n");
     std::printf("\nwrote %s\n", a.get("json").c_str());
+  }
+  if (a.has("samples")) {
+    write_text(a.get("samples"), latency.csv());
+    std::printf("wrote %s\n", a.get("samples").c_str());
   }
   return 0;
 }
@@ -426,7 +455,7 @@ int cmd_run(const std::vector<std::string>& argv) {
   const Args a = parse_command("run", argv);
   const int repeat = a.get_int("repeat", 5);
   const SessionOptions so = session_options(a);
-  for (const char* out : {"json", "viz"})
+  for (const char* out : {"json", "viz", "samples"})
     if (a.has(out)) check_output_path(out, a.get(out));
   warn_oversubscription(so);
   // Peek at the graph kind without verifying checksums twice: the session load verifies.

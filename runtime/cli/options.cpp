@@ -40,7 +40,7 @@ Args parse_command(const std::string& cmd, const std::vector<std::string>& rest)
   if (cmd == "run") {
     std::set<std::string> options = kPlanOptions;
     options.insert({"model", "repeat", "json", "scene", "viz", "vla", "vla-every", "vla-threads",
-                    "staleness", "cycle-ms"});
+                    "staleness", "cycle-ms", "samples"});
     std::set<std::string> flags = kPlanFlags;
     flags.erase("json");  // run --json takes a file
     flags.insert("scene-mask");

@@ -78,6 +78,41 @@ check(av.get("trajectory") == vla.get("trajectory"), "async: same VLA trajectory
 check(av.get("command") == vla.get("command"), "async: command of the pass")
 check("none yet" in p_async.stdout, "async: the first cycle has no VLA result yet")
 
+# Latency: one distribution per stage over the timed cycles, the first cycle on its own, and
+# every cycle's times in the --samples file; provenance names the build, the CPU and the model.
+samples_csv = os.path.join(WORK, "samples.csv")
+p_lat, lat = run_json("latency", "--vla", "off", "--repeat", "7", "--samples", samples_csv)
+lm = lat.get("latency_ms", {})
+cyc = lm.get("cycle", {})
+keys = ["samples", "min", "median", "p90", "p99", "p99_9", "max"]
+check(sorted(cyc) == sorted(keys), f"latency: cycle keys {sorted(cyc)}")
+check(cyc.get("samples") == 7, f"latency: 7 samples, got {cyc.get('samples')}")
+if all(isinstance(cyc.get(k), float) for k in keys[1:]):
+    order = [cyc[k] for k in keys[1:]]
+    check(order == sorted(order) and order[0] > 0, f"latency: min <= ... <= max: {order}")
+check(isinstance(lm.get("first_cycle"), float) and lm["first_cycle"] > 0, "latency: first cycle")
+stages = lm.get("stages", {})
+check({"backbone", "scorer", "filter"} <= set(stages), f"latency: stages {sorted(stages)}")
+check(all(v.get("samples") == 7 for v in stages.values()), "latency: 7 samples per stage")
+check("mean" not in json.dumps(lm), "latency: no mean beside the order statistics")
+prov = lat.get("provenance", {})
+for k in ["version", "revision", "compiler", "flags", "cpu", "cpu_features", "level", "profile",
+          "threads", "affinity", "model_metadata_crc32"]:
+    check(k in prov, f"provenance: {k}")
+check(prov.get("threads") == 2 and "-ffp-contract=off" in prov.get("flags", ""),
+      f"provenance: threads and flags {prov.get('threads')} {prov.get('flags')}")
+check(len(prov.get("model_metadata_crc32", "")) == 8, "provenance: the model's CRC as 8 hex digits")
+rows = open(samples_csv).read().splitlines() if os.path.exists(samples_csv) else []
+check(len(rows) == 8 and rows[0].startswith("cycle,total_ms,"), f"samples: header + 7 rows: {rows[:2]}")
+if len(rows) == 8:
+    header = rows[0].split(",")
+    check(len(header) == 2 + len(stages), f"samples: one column per stage {header}")
+    totals = sorted(float(r.split(",")[1]) for r in rows[1:])
+    check(totals[0] == cyc.get("min") or abs(totals[0] - cyc.get("min", 0)) < 1e-5,
+          f"samples: the smallest total {totals[0]} is the cycle minimum {cyc.get('min')}")
+    check(abs(totals[3] - cyc.get("median", 0)) < 1e-5, "samples: the 4th of 7 is the median")
+check("p99.9" in p_lat.stdout and "first cycle after compile" in p_lat.stdout, "latency: text table")
+
 # Bad options: usage errors (exit 2) naming the option.
 for args, needle in [(["--vla", "sometimes"], "--vla must be"),
                      (["--vla-every", "3"], "need --vla async"),
