@@ -1,6 +1,6 @@
 # The session (no OpenCV: what an ECU links) ...
 add_library(dvr_runtime STATIC session.cpp model_gen.cpp planning_result.cpp json_value.cpp
-  planner.cpp vla_outcome.cpp latency.cpp build_info.cpp)
+  planner.cpp vla_outcome.cpp latency.cpp build_info.cpp worker_pool.cpp)
 dvr_project_target(dvr_runtime)
 target_link_libraries(dvr_runtime PUBLIC dvr_graph OpenMP::OpenMP_CXX Threads::Threads)
 

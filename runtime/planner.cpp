@@ -1,7 +1,5 @@
 #include "runtime/planner.h"
 
-#include <omp.h>
-
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -11,6 +9,7 @@
 #include "kernels/core/error.h"
 #include "kernels/math/sincos_f64.h"
 #include "runtime/input_limits.h"
+#include "runtime/worker_pool.h"
 
 namespace dvr {
 
@@ -89,16 +88,24 @@ std::unique_ptr<Planner> Planner::create(const std::string& path, const PlannerO
     return p;
   }
 
-  const int total = so.threads > 0 ? so.threads : omp_get_num_procs();
+  const int total = default_threads(so);
   const int vla_threads =
       options.vla_threads > 0 ? options.vla_threads : std::max(1, total / 2);
   const int cycle_threads = std::max(1, total - vla_threads);
   so.threads = cycle_threads;
+  // A CPU list long enough for both plans is split between them (the cycle plan first);
+  // otherwise both use the whole list.
+  std::vector<int> vla_cpus = so.cpus;
+  if (static_cast<int>(so.cpus.size()) >= total) {
+    vla_cpus.assign(so.cpus.begin() + cycle_threads, so.cpus.end());
+    so.cpus.resize(static_cast<size_t>(cycle_threads));
+  }
   so.branches = Branches::e2e_scoring;
   so.budget_bytes = 0;  // checked below, over both plans
   p->cycle_->compile(so);
   SessionOptions vo = so;
   vo.threads = vla_threads;
+  vo.cpus = vla_cpus;
   vo.branches = Branches::vla;
   vo.drivable_mask_size.reset();
   vo.profiling = false;

@@ -1,7 +1,6 @@
 #include "runtime/session.h"
 
-#include <omp.h>
-
+#include <algorithm>
 #include <chrono>
 #include <cstdlib>
 #include <cstring>
@@ -11,6 +10,7 @@
 #include "kernels/core/cpu_features.h"
 #include "kernels/core/error.h"
 #include "kernels/registry.h"
+#include "runtime/worker_pool.h"
 
 namespace dvr {
 
@@ -20,6 +20,12 @@ float* TensorRef::f32() const {
 }
 
 void Session::ArenaFree::operator()(void* p) const { std::free(p); }
+
+int default_threads(const SessionOptions& o) {
+  if (o.threads > 0) return o.threads;
+  if (!o.cpus.empty()) return static_cast<int>(o.cpus.size());
+  return std::max<int>(1, static_cast<int>(usable_cpus().size()));
+}
 
 std::unique_ptr<Session> Session::load(const std::string& path, bool verify_checksums) {
   std::unique_ptr<Session> s(new Session());
@@ -46,8 +52,10 @@ const Plan& Session::plan() const {
 void Session::compile(const SessionOptions& options) {
   const Level level = options.level ? *options.level : best_level(host_cpu_features());
   const KernelTable& kernels = kernel_table(level, options.profile);  // throws if unsupported
-  const int threads = options.threads > 0 ? options.threads : omp_get_num_procs();
+  const int threads = default_threads(options);
   if (threads > 1024) throw Error("session: " + std::to_string(threads) + " threads is too many");
+  if (options.spin_us < 0 || options.spin_us > 1000000)
+    throw Error("session: the spin budget must be 0 to 1000000 us, got " + std::to_string(options.spin_us));
 
   // A caller's rig is checked like a scene's or a file's: a degenerate camera would silently turn
   // the drivable-area filter off (docs/SCENE_FORMAT.md "Plausible values").
@@ -92,6 +100,19 @@ void Session::compile(const SessionOptions& options) {
     }
     steps.push_back(op_def(n.op).bind(ctx));
   }
+
+  // The worker threads (the pool pins and prioritises them, and refuses CPUs or a priority it
+  // may not use) are started last, so a refused option leaves the session as it was.
+  WorkerPoolOptions wo;
+  wo.threads = threads;
+  wo.spin_us = options.spin_us;
+  wo.cpus = options.cpus;
+  wo.fifo_priority = options.fifo_priority;
+  std::unique_ptr<WorkerPool> pool;
+  if (threads > 1 || !options.cpus.empty() || options.fifo_priority > 0) pool = std::make_unique<WorkerPool>(wo);
+  pool_.reset();  // the old workers stop before the steps they ran are replaced
+  pool_ = std::move(pool);
+  node_end_ns_.reset(new std::atomic<int64_t>[steps.size() + 1]);
 
   plan_ = std::move(plan);
   arena_ = std::move(arena);
@@ -145,34 +166,40 @@ std::vector<std::string> Session::output_names() const {
   return v;
 }
 
+namespace {
+
+void run_step(void* steps, size_t i, ThreadSlice ts) { static_cast<Step* const*>(steps)[i]->run(ts); }
+
+}  // namespace
+
 void Session::run() {
   if (!plan_) throw Error("session: compile() has not been called");
-  using clock = std::chrono::steady_clock;
   Step* const* steps = step_ptrs_.data();
   const size_t n = step_ptrs_.size();
-  double* times = node_ms_.data();
-  const bool profiling = profiling_;
-  const auto t0 = clock::now();
-  auto steps_of_thread = [&](ThreadSlice ts) {
-    auto prev = t0;
-    for (size_t i = 0; i < n; ++i) {
-      steps[i]->run(ts);
-#pragma omp barrier
-      if (profiling && ts.ith == 0) {
-        const auto now = clock::now();
-        times[i] = std::chrono::duration<double, std::milli>(now - prev).count();
-        prev = now;
-      }
-    }
-  };
+  const int64_t t0 = WorkerPool::now_ns();
   if (threads_ == 1) {
-    // No parallel region: libgomp allocates (and frees) a one-thread team on every such region.
-    steps_of_thread({0, 1});
+    for (size_t i = 0; i < n; ++i) {
+      steps[i]->run({0, 1});
+      if (profiling_) node_end_ns_[i].store(WorkerPool::now_ns(), std::memory_order_relaxed);
+    }
   } else {
-#pragma omp parallel num_threads(threads_)
-    steps_of_thread({omp_get_thread_num(), omp_get_num_threads()});
+    PoolJob job;
+    job.run = run_step;
+    job.ctx = const_cast<Step**>(steps);
+    job.tasks = n;
+    job.task_end_ns = profiling_ ? node_end_ns_.get() : nullptr;
+    pool_->run(job);
   }
-  last_run_ms_ = std::chrono::duration<double, std::milli>(clock::now() - t0).count();
+  const int64_t t1 = WorkerPool::now_ns();
+  if (profiling_) {
+    int64_t prev = t0;
+    for (size_t i = 0; i < n; ++i) {
+      const int64_t end = node_end_ns_[i].load(std::memory_order_relaxed);
+      node_ms_[i] = static_cast<double>(end - prev) * 1e-6;
+      prev = end;
+    }
+  }
+  last_run_ms_ = static_cast<double>(t1 - t0) * 1e-6;
 }
 
 uint64_t fnv1a64(const void* data, size_t n, uint64_t h) {

@@ -1,6 +1,7 @@
 #pragma once
 // The session: load a model file (mmap) -> compile a plan within a memory budget -> run cycles ->
 // read results. After compile() a run performs no heap allocation.
+#include <atomic>
 #include <cstdint>
 #include <memory>
 #include <optional>
@@ -17,10 +18,18 @@
 
 namespace dvr {
 
+class WorkerPool;
+
 struct SessionOptions {
   uint64_t budget_bytes = 0;             // 0: no limit
   bool budget_includes_weights = false;  // count the mapped weights against the budget
-  int threads = 0;                       // 0: every core of the machine
+  int threads = 0;                       // 0: the CPUs this process may run on (its affinity mask)
+  // The session's worker threads (runtime/worker_pool.h): how long a waiting thread spins before
+  // it sleeps; the CPUs to pin thread t to (cpus[t % size]; thread 0 is the thread that compiles
+  // and runs); a SCHED_FIFO priority for them (0: the default policy).
+  int spin_us = 50;
+  std::vector<int> cpus;
+  int fifo_priority = 0;
   Profile profile = Profile::exact;
   std::optional<Level> level;            // default: the best level this CPU supports
   bool profiling = false;                // time every node of every run
@@ -34,6 +43,10 @@ struct SessionOptions {
   // DiffVLA++: which branches the plan holds (graph/builders/builder.h).
   Branches branches = Branches::all;
 };
+
+// The threads a session with these options runs on: options.threads, else one per CPU of
+// options.cpus, else one per CPU this process may run on.
+int default_threads(const SessionOptions& options);
 
 // A typed view of an arena tensor (an input to fill or an output to read).
 struct TensorRef {
@@ -91,6 +104,8 @@ class Session {
   std::vector<std::unique_ptr<Step>> steps_;
   std::vector<Step*> step_ptrs_;
   std::vector<double> node_ms_;
+  std::unique_ptr<WorkerPool> pool_;
+  std::unique_ptr<std::atomic<int64_t>[]> node_end_ns_;
   int threads_ = 1;
   bool profiling_ = false;
   double last_run_ms_ = 0;

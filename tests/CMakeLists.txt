@@ -47,6 +47,8 @@ if(NOT DVR_KERNELS_ONLY)
   target_link_libraries(test_session PRIVATE dvr_runtime)
   dvr_add_test(test_latency runtime/test_latency.cpp)
   target_link_libraries(test_latency PRIVATE dvr_runtime)
+  dvr_add_test(test_worker_pool runtime/test_worker_pool.cpp)
+  target_link_libraries(test_worker_pool PRIVATE dvr_runtime)
   dvr_add_test(test_e2e runtime/test_e2e.cpp support/alloc_counter.cpp)
   target_link_libraries(test_e2e PRIVATE dvr_runtime)
   # Agreement with the PyTorch reference: the fixture exports the tiny model with the Python tools

@@ -7,13 +7,15 @@
 
 #include "graph/plan.h"
 #include "kernels/core/cpu_features.h"
+#include "kernels/core/error.h"
+#include "runtime/worker_pool.h"
 
 namespace dvr {
 
 namespace {
 
 const std::set<std::string> kPlanFlags = {"include-weights", "profiling", "json", "no-verify"};
-const std::set<std::string> kPlanOptions = {"budget", "threads", "profile", "level"};
+const std::set<std::string> kPlanOptions = {"budget", "threads", "profile", "level", "cpus", "spin-us", "priority"};
 
 // A decimal number (digits, optionally a point and more digits) then an optional unit: B, K/KB/KiB,
 // M/MB/MiB, G/GB/GiB (all binary). Refuses signs, hex, exponents and spaces.
@@ -81,6 +83,18 @@ SessionOptions session_options(const Args& a) {
     o.level = l;
   }
   o.profiling = a.has("profiling");
+  if (a.has("cpus")) {
+    try {
+      o.cpus = parse_cpu_list(a.get("cpus"));
+    } catch (const Error& e) {
+      throw UsageError{std::string("--cpus: ") + e.what()};
+    }
+  }
+  o.spin_us = a.get_int("spin-us", o.spin_us);
+  if (o.spin_us < 0 || o.spin_us > 1000000) throw UsageError{"--spin-us must be 0 to 1000000"};
+  o.fifo_priority = a.get_int("priority", 0);
+  if (a.has("priority") && (o.fifo_priority < 1 || o.fifo_priority > 99))
+    throw UsageError{"--priority must be a SCHED_FIFO priority from 1 to 99"};
   return o;
 }
 
@@ -114,11 +128,11 @@ PlannerOptions planner_options(const Args& a, const SessionOptions& so) {
   if (po.vla_every < 1) throw UsageError{"--vla-every must be at least 1"};
   po.vla_threads = a.get_int("vla-threads", 0);
   if (a.has("vla-threads")) {
-    const int total = so.threads > 0 ? so.threads : usable_cores();
+    const int total = default_threads(so);
     if (po.vla_threads < 1 || po.vla_threads >= total)
       throw UsageError{"--vla-threads must be 1 to " + std::to_string(total - 1) +
                        ": the cycle plan needs at least one of the " + std::to_string(total) +
-                       " threads" + (so.threads > 0 ? " of --threads" : " (the usable cores)")};
+                       " threads" + (so.threads > 0 ? " of --threads" : so.cpus.empty() ? " (the usable cores)" : " (one per CPU of --cpus)")};
   }
   po.staleness_ms = option_ms(a, "staleness", po.staleness_ms);
   option_ms(a, "cycle-ms", 100);

@@ -113,11 +113,21 @@ if len(rows) == 8:
     check(abs(totals[3] - cyc.get("median", 0)) < 1e-5, "samples: the 4th of 7 is the median")
 check("p99.9" in p_lat.stdout and "first cycle after compile" in p_lat.stdout, "latency: text table")
 
+# The worker-thread options change where and how the threads wait, never the bits of the plan.
+p_pin, pinned = run_json("pinned", "--vla", "off", "--repeat", "2", "--cpus", "0", "--spin-us", "0")
+check(pinned.get("chosen") == off.get("chosen") and pinned.get("topk") == off.get("topk"),
+      "pinned: 2 threads on CPU 0 that sleep at once give the same plan")
+check(pinned.get("provenance", {}).get("threads") == 2, "pinned: 2 threads reported")
+p = run("--repeat", "1", "--cpus", "1023", expect=1)
+check("CPU 1023 is not one this process may run on" in p.stderr, f"--cpus 1023: {p.stderr.strip()[:200]}")
+
 # Bad options: usage errors (exit 2) naming the option.
 for args, needle in [(["--vla", "sometimes"], "--vla must be"),
                      (["--vla-every", "3"], "need --vla async"),
                      (["--vla", "async", "--staleness", "-1"], "--staleness"),
-                     (["--vla", "async", "--vla-threads", "0"], "--vla-threads")]:
+                     (["--vla", "async", "--vla-threads", "0"], "--vla-threads"),
+                     (["--cpus", "1,1"], "listed twice"), (["--cpus", "0-x"], "--cpus"),
+                     (["--spin-us", "-1"], "--spin-us"), (["--priority", "0"], "--priority")]:
     p = run(*args, expect=2)
     check(needle in p.stderr, f"{args}: message mentions {needle!r}: {p.stderr.strip()[:200]}")
 

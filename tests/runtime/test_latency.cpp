@@ -1,6 +1,4 @@
 // Order statistics and per-cycle samples of runtime/latency.h.
-#include "runtime/latency.h"
-
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -10,6 +8,7 @@
 #include <vector>
 
 #include "kernels/core/error.h"
+#include "runtime/latency.h"
 
 namespace dvr {
 namespace {
