@@ -82,7 +82,6 @@ class WorkerPool {
 
   // The current job (written by run() before the generation is published).
   PoolJob job_;
-  uint32_t total_slices_ = 0;
 
   // (generation << 32) | next slice to claim: a slice is claimed with a CAS that also checks the
   // generation, so a thread late for run g can never take a slice of run g + 1.
