@@ -1,6 +1,10 @@
 #include "runtime/session.h"
 
+#include <sys/mman.h>
+#include <unistd.h>
+
 #include <algorithm>
+#include <cerrno>
 #include <chrono>
 #include <cstdlib>
 #include <cstring>
@@ -19,7 +23,24 @@ float* TensorRef::f32() const {
   return static_cast<float*>(data);
 }
 
-void Session::ArenaFree::operator()(void* p) const { std::free(p); }
+void ArenaUnmap::operator()(void* p) const {
+  if (p != nullptr) munmap(p, bytes);
+}
+
+namespace {
+
+constexpr size_t kHugePage = size_t{2} << 20;
+
+size_t page_size() {
+  const long p = sysconf(_SC_PAGESIZE);
+  return p > 0 ? static_cast<size_t>(p) : 4096;
+}
+
+// An anonymous mapping of at least `bytes` (zero-filled by the kernel), aligned to 2 MiB and
+// advised for transparent huge pages when `huge` and it is that large. Null when bytes is 0.
+std::unique_ptr<void, ArenaUnmap> map_arena(uint64_t bytes, bool huge);
+
+}  // namespace
 
 int default_threads(const SessionOptions& o) {
   if (o.threads > 0) return o.threads;
@@ -42,7 +63,12 @@ std::unique_ptr<Session> Session::attach(std::shared_ptr<ModelFile> model) {
   return s;
 }
 
-Session::~Session() = default;
+Session::~Session() { unlock_constants(); }
+
+void Session::unlock_constants() {
+  for (const auto& r : locked_constants_) munlock(r.first, r.second);
+  locked_constants_.clear();
+}
 
 const Plan& Session::plan() const {
   if (!plan_) throw Error("session: compile() has not been called");
@@ -75,10 +101,29 @@ void Session::compile(const SessionOptions& options) {
   auto plan = std::make_unique<Plan>(Plan::compile(build_graph(*model_, bo), po));
 
   const uint64_t arena_bytes = (plan->arena_bytes() + 63) / 64 * 64;
-  std::unique_ptr<void, ArenaFree> arena(arena_bytes ? std::aligned_alloc(64, arena_bytes) : nullptr);
-  if (arena_bytes && !arena) throw Error("session: cannot allocate the arena (" + format_bytes(arena_bytes) + ")");
+  std::unique_ptr<void, ArenaUnmap> arena = map_arena(arena_bytes, options.huge_pages);
+  // Touch every page now, so that no run faults on the arena (the kernel's pages are zero already).
   if (arena_bytes) std::memset(arena.get(), 0, arena_bytes);
   char* base = static_cast<char*>(arena.get());
+  if (options.prefault) model_->prefault();
+  std::vector<std::pair<void*, size_t>> locked;
+  if (options.lock_memory) {
+    model_->lock();
+    if (arena_bytes && mlock(arena.get(), arena_bytes) != 0)
+      throw Error("session: the arena: " + memory_lock_refusal(arena_bytes, errno));
+    const size_t page = page_size();
+    for (const Tensor& t : plan->graph().tensors()) {
+      if (t.role != TensorRole::constant || t.nbytes == 0 || t.data == nullptr) continue;
+      const uintptr_t lo = reinterpret_cast<uintptr_t>(t.data) / page * page;
+      const uintptr_t hi = (reinterpret_cast<uintptr_t>(t.data) + t.nbytes + page - 1) / page * page;
+      if (mlock(reinterpret_cast<void*>(lo), hi - lo) != 0) {
+        const int err = errno;
+        for (const auto& r : locked) munlock(r.first, r.second);
+        throw Error("session: the constant '" + t.name + "': " + memory_lock_refusal(hi - lo, err));
+      }
+      locked.emplace_back(reinterpret_cast<void*>(lo), hi - lo);
+    }
+  }
 
   const Graph& g = plan->graph();
   auto pointer_of = [&](int t) -> void* {
@@ -114,6 +159,8 @@ void Session::compile(const SessionOptions& options) {
   pool_ = std::move(pool);
   node_end_ns_.reset(new std::atomic<int64_t>[steps.size() + 1]);
 
+  unlock_constants();  // of the plan being replaced
+  locked_constants_ = std::move(locked);
   plan_ = std::move(plan);
   arena_ = std::move(arena);
   steps_ = std::move(steps);
@@ -122,6 +169,14 @@ void Session::compile(const SessionOptions& options) {
   node_ms_.assign(steps_.size(), 0.0);
   threads_ = threads;
   profiling_ = options.profiling;
+  if (options.warm_up && !steps_.empty()) {
+    // One cycle on the zeroed inputs brings the code, the weights and the arena into the caches
+    // and the TLBs; zeroing the arena again leaves the session as compile found it.
+    run();
+    if (arena_bytes) std::memset(arena_.get(), 0, arena_bytes);
+    node_ms_.assign(steps_.size(), 0.0);
+    last_run_ms_ = 0;
+  }
 }
 
 TensorRef Session::ref(int t) const {
@@ -167,6 +222,33 @@ std::vector<std::string> Session::output_names() const {
 }
 
 namespace {
+
+std::unique_ptr<void, ArenaUnmap> map_arena(uint64_t bytes, bool huge) {
+  std::unique_ptr<void, ArenaUnmap> out(nullptr, ArenaUnmap{});
+  if (bytes == 0) return out;
+  const bool use_huge = huge && bytes >= kHugePage;
+  const size_t align = use_huge ? kHugePage : page_size();
+  const size_t size = (bytes + align - 1) / align * align;
+  const size_t reserve = use_huge ? size + kHugePage : size;  // room to align the start
+  void* p = mmap(nullptr, reserve, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
+  if (p == MAP_FAILED)
+    throw Error("session: cannot allocate the arena (" + format_bytes(bytes) + "): " + std::strerror(errno));
+  char* start = static_cast<char*>(p);
+  if (use_huge) {
+    const uintptr_t a = (reinterpret_cast<uintptr_t>(p) + kHugePage - 1) / kHugePage * kHugePage;
+    char* aligned = reinterpret_cast<char*>(a);
+    if (aligned > start) munmap(start, static_cast<size_t>(aligned - start));
+    const size_t tail = static_cast<size_t>(start + reserve - (aligned + size));
+    if (tail > 0) munmap(aligned + size, tail);
+    start = aligned;
+#if defined(MADV_HUGEPAGE)
+    madvise(start, size, MADV_HUGEPAGE);  // advice: refused or unavailable changes nothing
+#endif
+  }
+  out.reset(start);
+  out.get_deleter().bytes = size;
+  return out;
+}
 
 void run_step(void* steps, size_t i, ThreadSlice ts) { static_cast<Step* const*>(steps)[i]->run(ts); }
 

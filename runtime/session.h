@@ -20,6 +20,12 @@ namespace dvr {
 
 class WorkerPool;
 
+// Unmaps a session's arena (an anonymous mapping of `bytes`).
+struct ArenaUnmap {
+  size_t bytes;
+  void operator()(void* p) const;
+};
+
 struct SessionOptions {
   uint64_t budget_bytes = 0;             // 0: no limit
   bool budget_includes_weights = false;  // count the mapped weights against the budget
@@ -30,6 +36,16 @@ struct SessionOptions {
   int spin_us = 50;
   std::vector<int> cpus;
   int fifo_priority = 0;
+  // Memory residency. prefault: read every page of the mapped weights at compile, so that no run
+  // page-faults on them. lock_memory: mlock the weights, the constants and the arena (compile
+  // throws, naming RLIMIT_MEMLOCK, when the kernel refuses). huge_pages: back an arena of 2 MiB or
+  // more with transparent huge pages where the kernel allows (advice; never an error). warm_up:
+  // run one cycle at the end of compile (on the zeroed inputs; the arena is zeroed again after), so
+  // that the first real cycle is a steady one.
+  bool prefault = true;
+  bool lock_memory = false;
+  bool huge_pages = true;
+  bool warm_up = true;
   Profile profile = Profile::exact;
   std::optional<Level> level;            // default: the best level this CPU supports
   bool profiling = false;                // time every node of every run
@@ -97,15 +113,14 @@ class Session {
 
   std::shared_ptr<ModelFile> model_;
   std::unique_ptr<Plan> plan_;
-  struct ArenaFree {
-    void operator()(void* p) const;
-  };
-  std::unique_ptr<void, ArenaFree> arena_;
+  void unlock_constants();
+  std::unique_ptr<void, ArenaUnmap> arena_;
   std::vector<std::unique_ptr<Step>> steps_;
   std::vector<Step*> step_ptrs_;
   std::vector<double> node_ms_;
   std::unique_ptr<WorkerPool> pool_;
   std::unique_ptr<std::atomic<int64_t>[]> node_end_ns_;
+  std::vector<std::pair<void*, size_t>> locked_constants_;  // page ranges mlock'ed
   int threads_ = 1;
   bool profiling_ = false;
   double last_run_ms_ = 0;

@@ -5,6 +5,7 @@
 
 #include <fcntl.h>
 #include <sys/mman.h>
+#include <sys/resource.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -25,6 +26,26 @@
 #endif
 
 namespace dvr {
+
+namespace {
+
+std::string mib(uint64_t bytes) {
+  char buf[48];
+  std::snprintf(buf, sizeof buf, "%.1f MiB", static_cast<double>(bytes) / (1024.0 * 1024.0));
+  return buf;
+}
+
+}  // namespace
+
+std::string memory_lock_refusal(uint64_t bytes, int err) {
+  std::string why = "cannot lock " + mib(bytes) + " in memory: " + std::strerror(err);
+  rlimit lim{};
+  if (getrlimit(RLIMIT_MEMLOCK, &lim) == 0) {
+    why += lim.rlim_cur == RLIM_INFINITY ? std::string("; RLIMIT_MEMLOCK is unlimited")
+                                         : "; RLIMIT_MEMLOCK is " + mib(static_cast<uint64_t>(lim.rlim_cur));
+  }
+  return why + " (raise it with `ulimit -l`, LimitMEMLOCK= in a systemd unit, or grant CAP_IPC_LOCK)";
+}
 
 const char* dtype_name(DType t) {
   switch (t) {
@@ -818,6 +839,23 @@ std::unique_ptr<ModelFile> ModelFile::open_checked(const std::string& path,
   mf->map_ = m.addr_;
   m.addr_ = nullptr;
   return mf;
+}
+
+void ModelFile::prefault() const {
+  if (map_ == nullptr || size_ == 0) return;
+  madvise(map_, size_, MADV_WILLNEED);  // advice only: a refusal changes nothing
+  const long page = sysconf(_SC_PAGESIZE);
+  const uint64_t step = page > 0 ? static_cast<uint64_t>(page) : 4096;
+  const volatile unsigned char* p = static_cast<const unsigned char*>(map_);
+  unsigned char sink = 0;
+  for (uint64_t off = 0; off < size_; off += step) sink = static_cast<unsigned char>(sink ^ p[off]);
+  sink = static_cast<unsigned char>(sink ^ p[size_ - 1]);
+  (void)sink;
+}
+
+void ModelFile::lock() const {
+  if (map_ == nullptr || size_ == 0) return;
+  if (mlock(map_, size_) != 0) throw Error(path_ + ": " + memory_lock_refusal(size_, errno));
 }
 
 ModelFile::~ModelFile() {

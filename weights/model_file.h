@@ -118,6 +118,12 @@ class ModelFile {
                                   const std::string& layout = "row_major") const;
   // Bytes of weights mapped.
   uint64_t tensor_bytes() const;
+  // Residency of the mapped file. prefault() asks the kernel to read it ahead (MADV_WILLNEED) and
+  // reads one byte of every page, so that no run page-faults on the weights. lock() keeps every
+  // page in RAM (mlock) until the file is unmapped; it throws dvr::Error with the RLIMIT_MEMLOCK
+  // limit and how to raise it when the kernel refuses. Both may be called more than once.
+  void prefault() const;
+  void lock() const;
   // What open()'s verification would find wrong with one tensor of this file: "" when its
   // CRC-32 matches and (f32 and f16 tensors) every value is finite, else the problem in open()'s
   // words without the path, e.g. "tensor 'x' element 17 is inf: the weights are not finite". For
@@ -136,6 +142,10 @@ class ModelFile {
   std::vector<TensorInfo> tensors_;
   std::map<std::string, size_t> index_;
 };
+
+// Why mlock of `bytes` failed with errno `err`: the error, the RLIMIT_MEMLOCK limit and how to
+// raise it.
+std::string memory_lock_refusal(uint64_t bytes, int err);
 
 // Writes the format byte for byte as the Python writer (weights/python/dvr_model/gguf.py) does:
 // the same calls in the same order give identical files.

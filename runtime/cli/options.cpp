@@ -14,7 +14,8 @@ namespace dvr {
 
 namespace {
 
-const std::set<std::string> kPlanFlags = {"include-weights", "profiling", "json", "no-verify"};
+const std::set<std::string> kPlanFlags = {"include-weights", "profiling", "json", "no-verify",
+                                          "lock-memory", "no-prefault", "no-huge-pages", "no-warm-up"};
 const std::set<std::string> kPlanOptions = {"budget", "threads", "profile", "level", "cpus", "spin-us", "priority"};
 
 // A decimal number (digits, optionally a point and more digits) then an optional unit: B, K/KB/KiB,
@@ -83,6 +84,10 @@ SessionOptions session_options(const Args& a) {
     o.level = l;
   }
   o.profiling = a.has("profiling");
+  o.lock_memory = a.has("lock-memory");
+  o.prefault = !a.has("no-prefault");
+  o.huge_pages = !a.has("no-huge-pages");
+  o.warm_up = !a.has("no-warm-up");
   if (a.has("cpus")) {
     try {
       o.cpus = parse_cpu_list(a.get("cpus"));

@@ -118,6 +118,9 @@ p_pin, pinned = run_json("pinned", "--vla", "off", "--repeat", "2", "--cpus", "0
 check(pinned.get("chosen") == off.get("chosen") and pinned.get("topk") == off.get("topk"),
       "pinned: 2 threads on CPU 0 that sleep at once give the same plan")
 check(pinned.get("provenance", {}).get("threads") == 2, "pinned: 2 threads reported")
+p_res, resident = run_json("resident", "--vla", "off", "--repeat", "2", "--no-warm-up", "--no-prefault",
+                           "--no-huge-pages", *(["--lock-memory"] if os.geteuid() == 0 else []))
+check(resident.get("chosen") == off.get("chosen"), "residency options: the same plan")
 p = run("--repeat", "1", "--cpus", "1023", expect=1)
 check("CPU 1023 is not one this process may run on" in p.stderr, f"--cpus 1023: {p.stderr.strip()[:200]}")
 

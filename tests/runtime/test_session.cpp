@@ -1,8 +1,11 @@
 #include <gtest/gtest.h>
 
+#include <sys/resource.h>
+#include <sys/syscall.h>
 #include <unistd.h>
 
 #include <cmath>
+#include <cstdio>
 #include <cstdlib>
 #include <cstring>
 #include <string>
@@ -58,6 +61,90 @@ TEST(Session, RunPerformsNoHeapAllocation) {
   for (int i = 0; i < 20; ++i) s->run();
   EXPECT_EQ(test::stop_counting_allocations(), 0);
 }
+
+std::vector<float> run_outputs(Session& s) {
+  fill(s);
+  s.run();
+  std::vector<float> out;
+  for (const std::string& name : s.output_names()) {
+    const TensorRef r = s.output(name);
+    out.insert(out.end(), r.f32(), r.f32() + r.numel());
+  }
+  return out;
+}
+
+TEST(Session, ResidencyOptionsLeaveTheOutputsUnchanged) {
+  // mlp-scorer's arena is above 2 MiB, so the huge-page path is taken.
+  auto s = Session::load(temp_model("mlp-scorer"));
+  SessionOptions plain;
+  plain.threads = 2;
+  plain.prefault = false;
+  plain.huge_pages = false;
+  plain.warm_up = false;
+  s->compile(plain);
+  ASSERT_GE(s->plan().arena_bytes(), uint64_t{2} << 20);
+  const std::vector<float> want = run_outputs(*s);
+  SessionOptions resident = plain;
+  resident.prefault = true;
+  resident.huge_pages = true;
+  resident.warm_up = true;
+  resident.lock_memory = geteuid() == 0;  // an unprivileged RLIMIT_MEMLOCK is often 8 MiB
+  s->compile(resident);
+  // The warm-up cycle leaves the arena as compile found it: zero outputs before the first run.
+  for (const std::string& name : s->output_names()) {
+    const TensorRef r = s->output(name);
+    for (int64_t i = 0; i < r.numel(); ++i) ASSERT_EQ(r.f32()[i], 0.0f) << name << "[" << i << "]";
+  }
+  EXPECT_EQ(s->last_run_ms(), 0.0);
+  EXPECT_EQ(run_outputs(*s), want);
+}
+
+#if defined(__linux__)
+// Drops CAP_IPC_LOCK from the effective set (root may lock any amount otherwise); 0 on success.
+int drop_ipc_lock_capability() {
+  struct Header {
+    uint32_t version;
+    int pid;
+  } header{0x20080522 /* _LINUX_CAPABILITY_VERSION_3 */, 0};
+  struct Data {
+    uint32_t effective, permitted, inheritable;
+  } data[2] = {};
+  if (syscall(SYS_capget, &header, data) != 0) return -1;
+  data[0].effective &= ~(1u << 14);  // CAP_IPC_LOCK
+  return static_cast<int>(syscall(SYS_capset, &header, data));
+}
+
+// Compiles `model` with lock_memory under a 64 KiB RLIMIT_MEMLOCK and without CAP_IPC_LOCK; exits
+// 0 when compile refuses, naming the limit and how to raise it.
+void lock_under_a_small_limit(const std::string& model) {
+  if (drop_ipc_lock_capability() != 0) std::_Exit(3);
+  rlimit lim{64 << 10, 64 << 10};
+  if (setrlimit(RLIMIT_MEMLOCK, &lim) != 0) std::_Exit(4);
+  // No checksum pass: it runs OpenMP threads, which a forked child of a process that has used
+  // them cannot start.
+  auto s = Session::load(model, /*verify_checksums=*/false);
+  SessionOptions o;
+  o.threads = 1;
+  o.lock_memory = true;
+  try {
+    s->compile(o);
+  } catch (const Error& e) {
+    const std::string m = e.what();
+    const bool names = m.find("cannot lock") != std::string::npos &&
+                       m.find("RLIMIT_MEMLOCK is 0.1 MiB") != std::string::npos &&
+                       m.find("ulimit -l") != std::string::npos;
+    std::fprintf(stderr, "%s\n", m.c_str());
+    std::_Exit(names ? 0 : 5);
+  }
+  std::_Exit(6);  // locked the file and an arena of megabytes under a 64 KiB limit
+}
+
+TEST(Session, RefusedMemoryLockNamesTheLimit) {
+  const std::string model = temp_model("mlp-scorer");
+  // In a child process: the capability and the limit change for it alone.
+  EXPECT_EXIT(lock_under_a_small_limit(model), ::testing::ExitedWithCode(0), "RLIMIT_MEMLOCK");
+}
+#endif
 
 TEST(Session, BudgetTooSmallFailsSayingHowMuchIsNeeded) {
   auto s = Session::load(temp_model("mlp-tiny"));
