@@ -8,10 +8,12 @@
 //   - The 32 canonical partial sums of norm.h are kRowSumLanes / W registers (register k holds
 //     lanes k W .. k W + W - 1); the halving tree adds registers for the distances 16 .. W and
 //     then T::lane_halving_sum does W/2 .. 1 inside register 0.
-//   - A short last chunk is padded as norm.h says: through a 32-float copy where T has no masked
-//     loads (AVX2, NEON), through masked loads with the padding value otherwise (AVX-512). The
-//     per-element passes go through simd::map (kernels/simd/map_simd.h), whose tail is the
-//     scalar body there and a masked vector step here.
+//   - The one difference between ISAs is the short end of a row. A last chunk of fewer than 32
+//     is padded as norm.h says: through a 32-float copy where T has no masked loads (AVX2, NEON),
+//     through masked loads with the padding value where it has them (AVX-512, whose masked
+//     loads never touch the lanes left out). The per-element passes go through simd::map
+//     (kernels/simd/map_simd.h): the last elements one at a time through the scalar body on AVX2
+//     and NEON, one masked vector step on AVX-512.
 //   - The softmax maximum keeps, per lane, z > m ? z : m (T::max_step; m is never NaN, so a NaN z
 //     is skipped as in the reference), and the lanes are combined in any order (T::lane_max):
 //     the maximum of numbers is exact, and +0 and -0 give the same exp(z - m).
