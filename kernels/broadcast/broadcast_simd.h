@@ -1,9 +1,13 @@
 #pragma once
 // The SIMD form of broadcast.h, written once over a vector-traits type T and instantiated by
-// broadcast_avx2.cpp and broadcast_neon.cpp (T lives in an anonymous namespace there). T provides
-// V, W (lanes), load, store, splat, add, mul, div, gt (a > b lane mask), select(mask, a, b) (bit
-// for bit) and pair(u, v) (u, v, u, v, ...). Lane by lane, and in the scalar tails, the operations
-// are those of broadcast.h in its order.
+// broadcast_avx2.cpp and broadcast_neon.cpp (T lives in an anonymous namespace there). T is the
+// shared float traits of kernels/simd (V, W, load, store, splat, add, mul, div, greater,
+// select(mask, t, f) bit for bit) plus one family primitive, pair(u, v) = (u, v, u, v, ...).
+//
+// Exactness: lane by lane, and in the scalar tails, the operations are those of broadcast.h in its
+// order, so the arithmetic of a lane never depends on W and every variant is bit-identical to the
+// scalar reference. The clamps stay compare-and-select (not max/min): relu and hsigmoid must send
+// NaN and -0 to +0 as the reference does.
 #include <algorithm>
 #include <cstdint>
 
@@ -23,7 +27,7 @@ inline void add_rows(const AddRowsArgs& a, ThreadSlice ts) {
     for (; j + T::W <= a.n; j += T::W) {
       V t = T::add(T::load(x + j), T::load(a.e + j));
       if (a.e2) t = T::add(t, T::load(a.e2 + j));
-      if (a.relu) t = T::select(T::gt(t, zero), t, zero);
+      if (a.relu) t = T::select(T::greater(t, zero), t, zero);
       T::store(y + j, t);
     }
     for (; j < a.n; ++j) {
@@ -49,8 +53,8 @@ inline void channel_gate(const ChannelGateArgs& a, ThreadSlice ts) {
       const float* g = a.gate + b * a.C + c0;
       for (int64_t c = 0; c < nv; c += T::W) {
         V t = T::add(T::load(g + c), three);
-        t = T::select(T::gt(t, zero), t, zero);
-        t = T::select(T::gt(six, t), t, six);
+        t = T::select(T::greater(t, zero), t, zero);
+        t = T::select(T::greater(six, t), t, six);
         T::store(h + c, T::div(t, six));
       }
       for (int64_t c = nv; c < n; ++c) {
