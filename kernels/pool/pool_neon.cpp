@@ -1,64 +1,15 @@
-// Pooling, NEON: lanes over channels (see pool.h); channel tails use the scalar operations.
-#include <arm_neon.h>
-
-#include <algorithm>
-
-#include "kernels/pool/pool.h"
+// Pooling, NEON (4 lanes over channels): instantiations of pool_simd.h over the shared traits.
+#include "kernels/pool/pool_simd.h"
+#include "kernels/simd/vec_neon.h"
 
 namespace dvr {
 
 void max_pool2d_neon(const MaxPool2dArgs& a, ThreadSlice ts) {
-  const Range rows = split_range(a.batch * a.OH, ts);
-  for (int64_t r = rows.begin; r < rows.end; ++r) {
-    const int64_t b = r / a.OH, oy = r % a.OH;
-    const int64_t y0 = oy * a.stride, y1 = std::min(y0 + a.kernel, a.H);
-    for (int64_t ox = 0; ox < a.OW; ++ox) {
-      const int64_t x0 = ox * a.stride, x1 = std::min(x0 + a.kernel, a.W);
-      float* out = a.y + (r * a.OW + ox) * a.C;
-      const float* first = a.x + ((b * a.H + y0) * a.W + x0) * a.C;
-      int64_t c = 0;
-      for (; c + 4 <= a.C; c += 4) {
-        float32x4_t m = vld1q_f32(first + c);
-        for (int64_t iy = y0; iy < y1; ++iy) {
-          for (int64_t ix = x0; ix < x1; ++ix) {
-            const float32x4_t v = vld1q_f32(a.x + ((b * a.H + iy) * a.W + ix) * a.C + c);
-            m = vbslq_f32(vcgtq_f32(v, m), v, m);
-          }
-        }
-        vst1q_f32(out + c, m);
-      }
-      for (; c < a.C; ++c) {
-        float m = first[c];
-        for (int64_t iy = y0; iy < y1; ++iy) {
-          for (int64_t ix = x0; ix < x1; ++ix) {
-            const float v = a.x[((b * a.H + iy) * a.W + ix) * a.C + c];
-            m = v > m ? v : m;
-          }
-        }
-        out[c] = m;
-      }
-    }
-  }
+  pool_simd::max_pool2d<simd::Neon>(a, ts);
 }
 
 void global_avg_pool_neon(const GlobalAvgPoolArgs& a, ThreadSlice ts) {
-  const float count = static_cast<float>(a.pixels);
-  const float32x4_t vcount = vdupq_n_f32(count);
-  global_avg_pool_runs(a.batch, a.C, ts, [&](int64_t b, int64_t c0, int64_t c1) {
-    alignas(64) float acc[kPoolChannelsPerPass];
-    const int64_t n = c1 - c0, nv = n / 4 * 4;
-    for (int64_t c = 0; c < n; ++c) acc[c] = 0.0f;
-    const float* x = a.x + b * a.pixels * a.C + c0;
-    for (int64_t p = 0; p < a.pixels; ++p) {
-      const float* row = x + p * a.C;
-      for (int64_t c = 0; c < nv; c += 4)
-        vst1q_f32(acc + c, vaddq_f32(vld1q_f32(acc + c), vld1q_f32(row + c)));
-      for (int64_t c = nv; c < n; ++c) acc[c] = acc[c] + row[c];
-    }
-    float* y = a.y + b * a.C + c0;
-    for (int64_t c = 0; c < nv; c += 4) vst1q_f32(y + c, vdivq_f32(vld1q_f32(acc + c), vcount));
-    for (int64_t c = nv; c < n; ++c) y[c] = acc[c] / count;
-  });
+  pool_simd::global_avg_pool<simd::Neon>(a, ts);
 }
 
 }  // namespace dvr
