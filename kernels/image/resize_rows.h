@@ -1,7 +1,7 @@
 #pragma once
-// The parts of resize_normalize every variant shares: the x taps and the horizontal pass (scalar
-// code; the ISA files differ only in the vertical pass). Internal linkage, as
-// kernels/msda/bilinear.h, so each ISA file keeps its own copy.
+// The parts of resize_normalize every variant shares: the x taps, the horizontal pass and the row
+// walk (scalar code; the SIMD variants vectorise only the vertical pass, image_simd.h). Internal
+// linkage, as kernels/msda/bilinear.h, so each ISA file keeps its own copy.
 #include <cstdint>
 
 #include "kernels/image/resize_normalize.h"
