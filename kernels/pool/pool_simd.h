@@ -26,12 +26,15 @@ void max_pool2d(const MaxPool2dArgs& a, ThreadSlice ts) {
       const int64_t x0 = ox * a.stride, x1 = std::min(x0 + a.kernel, a.W);
       float* out = a.y + (r * a.OW + ox) * a.C;
       const float* first = a.x + ((b * a.H + y0) * a.W + x0) * a.C;
+      const int64_t row_step = a.W * a.C;
       int64_t c = 0;
       for (; c + T::W <= a.C; c += T::W) {
         V m = T::load(first + c);
-        for (int64_t iy = y0; iy < y1; ++iy) {
-          for (int64_t ix = x0; ix < x1; ++ix) {
-            const V v = T::load(a.x + ((b * a.H + iy) * a.W + ix) * a.C + c);
+        const float* row = first + c;  // tap (iy, x0)
+        for (int64_t iy = y0; iy < y1; ++iy, row += row_step) {
+          const float* tap = row;
+          for (int64_t ix = x0; ix < x1; ++ix, tap += a.C) {
+            const V v = T::load(tap);
             m = T::select(T::greater(v, m), v, m);
           }
         }
