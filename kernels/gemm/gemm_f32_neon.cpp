@@ -1,38 +1,20 @@
-// fp32 GEMM, NEON (ARMv8-A): C = act(A * W + bias) in the canonical order of gemm_f32.h.
+// fp32 GEMM, NEON (ARMv8-A): C = act(A * W + bias) in the canonical order of gemm_f32.h, on the
+// shared blocking loops of gemm_simd.h with its own register tile (why: gemm_simd.h).
 //
 // Register tile: 6 rows x 16 columns (one weight panel) = 24 q accumulators, four weight vectors
 // and the six A values of a step in one q and one d register (fused multiply-add by lane), 30 of
 // the 32 vector registers. (8 x 16 would need 32 accumulators alone.) Each accumulator lane is
 // one output's chain acc = fma(a[m,k], w[k,n], acc) over k in order, so the result equals the
-// scalar reference. Leftover rows use 1 x 64, 2 x 32 and 3..5 x 16 tiles. ReLU is a
-// compare-and-select: vmaxq_f32 would propagate NaN where the reference gives +0.
+// scalar reference. Leftover rows use 1 x 64, 2 x 32 and 3..5 x 16 tiles.
 #include <arm_neon.h>
 
-#include "kernels/gemm/gemm_f32_tiles.h"
+#include "kernels/gemm/gemm_simd.h"
 
 namespace dvr {
 
 namespace {
 
-// The first n (1 .. 4 or more) floats at p; lanes beyond n read as 0 and are never stored.
-float32x4_t load_cols(const float* p, int64_t n) {
-  if (n >= 4) return vld1q_f32(p);
-  float tmp[4] = {0.0f, 0.0f, 0.0f, 0.0f};
-  for (int64_t i = 0; i < n; ++i) tmp[i] = p[i];
-  return vld1q_f32(tmp);
-}
-
-void store_cols(float* p, float32x4_t v, int64_t n) {
-  if (n >= 4) {
-    vst1q_f32(p, v);
-    return;
-  }
-  float tmp[4];
-  vst1q_f32(tmp, v);
-  for (int64_t i = 0; i < n; ++i) p[i] = tmp[i];
-}
-
-struct Neon {
+struct NeonGemm : gemm_simd::NeonLanes {
   static constexpr int kMR = 6;
   static constexpr int kPanels = 1;
   static constexpr int kMaxPanels = 4;
@@ -43,25 +25,25 @@ struct Neon {
   static constexpr int tail_panels(int r) { return r == 1 ? 4 : r == 2 ? 2 : 1; }
 
   template <int R, int P>
-  static void tile(const GemmTileArgs& t) {
-    constexpr int V = 4 * P;  // q vectors per row
+  static void tile(const gemm_simd::GemmTileArgs& t) {
+    constexpr int NV = 4 * P;  // q vectors per row
     // Keep every weight vector of a step in registers when they fit beside the accumulators;
     // otherwise walk the panels one at a time (re-reading A).
-    constexpr int G = R * V + V + 2 <= 32 ? P : 1;  // panels per weight group
+    constexpr int G = R * NV + NV + 2 <= kVectorRegs ? P : 1;  // panels per weight group
     const int64_t cols = t.cols;
     // The accumulators meet C only through `edge` (full vectors, in and out), which keeps the
     // tail handling away from the register-resident loop.
-    float edge[R][4 * V];
-    float32x4_t acc[R][V];
+    float edge[R][4 * NV];
+    float32x4_t acc[R][NV];
     if (t.accumulate) {
       for (int r = 0; r < R; ++r) {
-        for (int64_t j = 0; j < 4 * V; ++j) edge[r][j] = j < cols ? t.c[r * t.ldc + j] : 0.0f;
+        for (int64_t j = 0; j < 4 * NV; ++j) edge[r][j] = j < cols ? t.c[r * t.ldc + j] : 0.0f;
       }
     }
 #pragma GCC unroll 8
     for (int r = 0; r < R; ++r) {
 #pragma GCC unroll 16
-      for (int v = 0; v < V; ++v) {
+      for (int v = 0; v < NV; ++v) {
         acc[r][v] = t.accumulate ? vld1q_f32(&edge[r][4 * v]) : vdupq_n_f32(0.0f);
       }
     }
@@ -112,19 +94,18 @@ struct Neon {
 #pragma GCC unroll 8
     for (int r = 0; r < R; ++r) {
 #pragma GCC unroll 16
-      for (int v = 0; v < V; ++v) vst1q_f32(&edge[r][4 * v], acc[r][v]);
+      for (int v = 0; v < NV; ++v) vst1q_f32(&edge[r][4 * v], acc[r][v]);
     }
-    const float32x4_t zero = vdupq_n_f32(0.0f);
     for (int r = 0; r < R; ++r) {
       float* crow = t.c + r * t.ldc;
       const float* add = t.add ? t.add + r * t.add_ld : nullptr;
-      for (int v = 0; v < V; ++v) {
+      for (int v = 0; v < NV; ++v) {
         const int64_t n = cols - 4 * v;
         if (n <= 0) break;
         float32x4_t x = vld1q_f32(&edge[r][4 * v]);
         if (t.finish) {
           if (add) x = vaddq_f32(x, load_cols(add + 4 * v, n));
-          if (t.act == GemmAct::relu) x = vbslq_f32(vcgtq_f32(x, zero), x, zero);
+          if (t.act == GemmAct::relu) x = relu(x);
         }
         store_cols(crow + 4 * v, x, n);
       }
@@ -135,11 +116,11 @@ struct Neon {
 }  // namespace
 
 void gemm_f32_blocked_neon(const GemmF32BlockedArgs& args, ThreadSlice ts) {
-  gemm_f32_blocked_driver<Neon>(args, ts);
+  gemm_simd::gemm_f32_blocked_driver<NeonGemm>(args, ts);
 }
 
 void gemm_f32_neon(const GemmF32Args& args, ThreadSlice ts) {
-  gemm_f32_matrix_driver<Neon>(args, ts);
+  gemm_simd::gemm_f32_matrix_driver<NeonGemm>(args, ts);
 }
 
 }  // namespace dvr

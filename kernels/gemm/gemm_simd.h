@@ -1,18 +1,23 @@
 #pragma once
-// The blocking loops shared by the SIMD fp32 GEMM drivers, written once over an ISA description.
-// Included only by ISA files, each instantiating it with its own tile type from an anonymous
-// namespace, so every instantiation is private to the file that compiled it with its flags.
+// The SIMD form of gemm_f32.h / gemm_f32_blocked.h, written once and instantiated by
+// gemm_f32_avx2.cpp, gemm_f32_avx512.cpp and gemm_f32_neon.cpp (each with its own ISA flags; the
+// ISA types live in anonymous namespaces, so every instantiation stays inside its file). It holds
+//   - the lane traits of each level (Avx2Lanes, Avx512Lanes, NeonLanes below: the shared float
+//     traits of kernels/simd plus the column-tail loads and stores and ReLU), also used by the
+//     depthwise convolution;
+//   - the blocking loops (gemm_f32_blocked_driver, gemm_f32_matrix_driver) over an ISA type;
+//   - the register tile of the levels with lane masks (masked_tile: AVX2, AVX-512).
 //
-// An ISA type provides:
-//   kMR          rows of the main register tile; kPanels: its width in 16-column panels
-//   kMc, kKc     rows / reduction steps of one packed A block (kMc a multiple of kMR, <= kGemmMc;
-//                kKc <= kGemmKc)
-//   kMaxPanels   widest tile used anywhere
-//   kPrefetchC   whether tiles prefetch the C rows of the next tiles (measured per ISA)
-//   kDirectA     whether tiles read an A stored as a matrix in place (GemmTileArgs::lda) instead
-//                of a packed copy
-//   tail_panels(r)  width of the tile for the r < kMR leftover rows of a block
-//   tile<R, P>(const GemmTileArgs&)  one R x 16P output tile over one K block
+// Exactness: each accumulator lane is one output's chain acc = fma(a[m,k], w[k,n], acc) over k in
+// order from +0 (or from the partial sum in C of the previous K blocks), then + the addend, then
+// the activation: the order of gemm_f32.h. The lane count W, the tile shape and the blocking only
+// decide which outputs are computed together; the arithmetic of a lane never depends on them, so
+// every variant is bit-identical to the scalar reference.
+//
+// The NEON tile (gemm_f32_neon.cpp) is a different algorithm on purpose: NEON has no lane-masked
+// loads and stores, so the accumulators meet C through a small buffer, and it multiplies by A
+// values taken by lane from vector registers (vfmaq_laneq_f32: four rows of A in one register)
+// instead of one broadcast register per row, which leaves room for a 6 x 16 tile in 32 registers.
 #include <algorithm>
 #include <array>
 #include <cstdint>
@@ -20,8 +25,94 @@
 
 #include "kernels/gemm/gemm_f32_blocked.h"
 #include "kernels/gemm/gemm_pack_simd.h"
+#if defined(__AVX2__)
+#include "kernels/simd/vec_avx2.h"
+#endif
+#if defined(__AVX512F__)
+#include "kernels/simd/vec_avx512.h"
+#endif
+#if defined(__ARM_NEON) && defined(__aarch64__)
+#include "kernels/simd/vec_neon.h"
+#endif
 
-namespace dvr {
+namespace dvr::gemm_simd {
+
+namespace {
+
+// Lane traits: the float traits of kernels/simd plus
+//   kVectorRegs                 vector registers of the level
+//   load_cols(p, n)             the first n (1 .. W or more) floats at p; lanes past n read as 0
+//   store_cols(p, v, n)         stores the first n (1 .. W or more) lanes of v at p
+//   relu(x)                     x > 0 ? x : +0 per lane (NaN and -0 give +0)
+// Each header guard is the level's compiler flag, so a file only sees the traits of the levels
+// it is compiled for and instantiates only its own.
+#if defined(__AVX2__)
+struct Avx2Lanes : simd::Avx2 {
+  static constexpr int kVectorRegs = 16;
+  static __m256i lane_mask(int64_t n) {
+    return _mm256_cmpgt_epi32(_mm256_set1_epi32(static_cast<int>(n)),
+                              _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7));
+  }
+  static V load_cols(const float* p, int64_t n) {
+    return n >= 8 ? _mm256_loadu_ps(p) : _mm256_maskload_ps(p, lane_mask(n));
+  }
+  static void store_cols(float* p, V v, int64_t n) {
+    if (n >= 8) {
+      _mm256_storeu_ps(p, v);
+    } else {
+      _mm256_maskstore_ps(p, lane_mask(n), v);
+    }
+  }
+  // max_ps returns its second operand unless x > 0: NaN and -0 give +0.
+  static V relu(V x) { return max(x, zero()); }
+};
+#endif
+
+#if defined(__AVX512F__)
+struct Avx512Lanes : simd::Avx512 {
+  static constexpr int kVectorRegs = 32;
+  static __mmask16 lane_mask(int64_t n) {
+    return n >= 16 ? static_cast<__mmask16>(0xffff) : static_cast<__mmask16>((1u << n) - 1u);
+  }
+  static V load_cols(const float* p, int64_t n) {
+    return n >= 16 ? _mm512_loadu_ps(p) : _mm512_maskz_loadu_ps(lane_mask(n), p);
+  }
+  static void store_cols(float* p, V v, int64_t n) {
+    if (n >= 16) {
+      _mm512_storeu_ps(p, v);
+    } else {
+      _mm512_mask_storeu_ps(p, lane_mask(n), v);
+    }
+  }
+  // max_ps returns its second operand unless x > 0: NaN and -0 give +0.
+  static V relu(V x) { return max(x, zero()); }
+};
+#endif
+
+#if defined(__ARM_NEON) && defined(__aarch64__)
+struct NeonLanes : simd::Neon {
+  static constexpr int kVectorRegs = 32;
+  static V load_cols(const float* p, int64_t n) {
+    if (n >= 4) return vld1q_f32(p);
+    float tmp[4] = {0.0f, 0.0f, 0.0f, 0.0f};
+    for (int64_t i = 0; i < n; ++i) tmp[i] = p[i];
+    return vld1q_f32(tmp);
+  }
+  static void store_cols(float* p, V v, int64_t n) {
+    if (n >= 4) {
+      vst1q_f32(p, v);
+      return;
+    }
+    float tmp[4];
+    vst1q_f32(tmp, v);
+    for (int64_t i = 0; i < n; ++i) p[i] = tmp[i];
+  }
+  // Compare-and-select: vmaxq_f32 would propagate NaN where the reference gives +0.
+  static V relu(V x) { return select(greater(x, zero()), x, zero()); }
+};
+#endif
+
+}  // namespace
 
 struct GemmTileArgs {
   const float* a;          // lda == 0: packed A, R rows x kc, a[k * R + i]; else a[i * lda + k]
@@ -43,24 +134,106 @@ using GemmTileFn = void (*)(const GemmTileArgs&);
 
 constexpr int64_t kGemmDirectMaxLda = 512;
 
-namespace gemm_tiles {
+// An ISA type (the lane traits above plus the tile shapes) provides:
+//   kMR          rows of the main register tile; kPanels: its width in 16-column panels
+//   kMc, kKc     rows / reduction steps of one packed A block (kMc a multiple of kMR, <= kGemmMc;
+//                kKc <= kGemmKc)
+//   kMaxPanels   widest tile used anywhere
+//   kPrefetchC   whether tiles prefetch the C rows of the next tiles (measured per ISA)
+//   kDirectA     whether tiles read an A stored as a matrix in place (GemmTileArgs::lda) instead
+//                of a packed copy
+//   tail_panels(r)  width of the tile for the r < kMR leftover rows of a block
+//   tile<R, P>(const GemmTileArgs&)  one R x 16P output tile over one K block (masked_tile<Isa,
+//                R, P>, or the ISA's own)
+// and, for masked_tile, kUnrollK: whether the reduction loop is unrolled four times (measured per
+// ISA).
 
-// For ISAs whose tiles are Isa::tile_body<R, P, kFull, kDirect>: whole-panel tiles (all but the
-// last of a row) load and store C without masks, and A is read in place (t.lda > 0, only where
-// Isa::kDirectA) or packed.
-template <class Isa, int R, int P>
-void run_body(const GemmTileArgs& t) {
+// One R x 16P tile over one K block, for levels with lane-masked loads and stores. Each step loads
+// the step's weight vectors, broadcasts A[r, k] per row and updates R x 16P / W accumulators.
+// Whole-panel tiles (kFull: all but the last of a row) load and store C without masks; A is read
+// in place (kDirect: t.lda > 0) or packed (a[k * R + r]).
+template <class T, int R, int P, bool kFull, bool kDirect>
+void masked_tile_body(const GemmTileArgs& t) {
+  using V = typename T::V;
+  constexpr int kPanelVecs = static_cast<int>(kGemmNR) / T::W;  // vectors per weight panel
+  constexpr int NV = kPanelVecs * P;                            // vectors per row
+  // Keep every weight vector of a step in registers when they fit beside the accumulators;
+  // otherwise walk the panels one at a time (re-broadcasting A).
+  constexpr int G = R * NV + NV + 1 <= T::kVectorRegs ? P : 1;  // panels per weight group
+  const int64_t cols = kFull ? kGemmNR * P : t.cols;
+  V acc[R][NV];
+#pragma GCC unroll 16
+  for (int r = 0; r < R; ++r) {
+#pragma GCC unroll 16
+    for (int v = 0; v < NV; ++v) {
+      acc[r][v] = t.accumulate && cols > T::W * v
+                      ? T::load_cols(t.c + r * t.ldc + T::W * v, cols - T::W * v)
+                      : T::zero();
+    }
+  }
+  const float* a = t.a;
+  const int64_t a_row = kDirect ? t.lda : 1, a_step = kDirect ? 1 : R;
+  const float* w = t.w;
+  const int64_t ws = t.w_panel_stride;
+  const int64_t kc = t.kc;
+  const auto step = [&]() __attribute__((always_inline)) {
+#pragma GCC unroll 4
+    for (int g = 0; g < P; g += G) {
+      V wv[kPanelVecs * G];
+#pragma GCC unroll 4
+      for (int p = 0; p < G; ++p) {
+#pragma GCC unroll 4
+        for (int j = 0; j < kPanelVecs; ++j) {
+          wv[kPanelVecs * p + j] = T::load(w + (g + p) * ws + T::W * j);
+        }
+      }
+#pragma GCC unroll 16
+      for (int r = 0; r < R; ++r) {
+        const V b = T::splat(a[r * a_row]);
+#pragma GCC unroll 16
+        for (int v = 0; v < kPanelVecs * G; ++v) {
+          acc[r][kPanelVecs * g + v] = T::fmadd(b, wv[v], acc[r][kPanelVecs * g + v]);
+        }
+      }
+    }
+    a += a_step;
+    w += kGemmNR;
+  };
+  if constexpr (T::kUnrollK) {
+#pragma GCC unroll 4
+    for (int64_t k = 0; k < kc; ++k) step();
+  } else {
+    for (int64_t k = 0; k < kc; ++k) step();
+  }
+#pragma GCC unroll 16
+  for (int r = 0; r < R; ++r) {
+#pragma GCC unroll 16
+    for (int v = 0; v < NV; ++v) {
+      const int64_t n = cols - T::W * v;
+      if (n <= 0) continue;
+      V x = acc[r][v];
+      if (t.finish) {
+        if (t.add) x = T::add(x, T::load_cols(t.add + r * t.add_ld + T::W * v, n));
+        if (t.act == GemmAct::relu) x = T::relu(x);
+      }
+      T::store_cols(t.c + r * t.ldc + T::W * v, x, n);
+    }
+  }
+}
+
+template <class T, int R, int P>
+void masked_tile(const GemmTileArgs& t) {
   const bool full = t.cols == kGemmNR * P;
-  if constexpr (Isa::kDirectA) {
+  if constexpr (T::kDirectA) {
     if (t.lda > 0) {
-      full ? Isa::template tile_body<R, P, true, true>(t)
-           : Isa::template tile_body<R, P, false, true>(t);
+      full ? masked_tile_body<T, R, P, true, true>(t) : masked_tile_body<T, R, P, false, true>(t);
       return;
     }
   }
-  full ? Isa::template tile_body<R, P, true, false>(t)
-       : Isa::template tile_body<R, P, false, false>(t);
+  full ? masked_tile_body<T, R, P, true, false>(t) : masked_tile_body<T, R, P, false, false>(t);
 }
+
+namespace tiles {
 
 template <class Isa, int R, int P>
 constexpr GemmTileFn entry() {
@@ -84,7 +257,7 @@ constexpr std::array<std::array<GemmTileFn, Isa::kMaxPanels + 1>, Isa::kMR + 1> 
   return {row<Isa, static_cast<int>(Rs)>(std::make_index_sequence<Isa::kMaxPanels + 1>{})...};
 }
 
-}  // namespace gemm_tiles
+}  // namespace tiles
 
 // One register tile of a K block: rows [i, i + r) of the packed A block, panels [p, p + np); it
 // also prefetches lines [w_line0, w_line1) of the next panel group's weights (w_next).
@@ -117,7 +290,7 @@ void prefetch_c(const GemmF32BlockedArgs& g, int64_t ic, int rows, int64_t i, in
 
 template <class Isa>
 void gemm_f32_blocked_driver(const GemmF32BlockedArgs& g, ThreadSlice ts) {
-  static constexpr auto kTiles = gemm_tiles::table<Isa>(std::make_index_sequence<Isa::kMR + 1>{});
+  static constexpr auto kTiles = tiles::table<Isa>(std::make_index_sequence<Isa::kMR + 1>{});
   if (g.M <= 0 || g.N <= 0) return;
   const int64_t panels = (g.N + kGemmNR - 1) / kGemmNR;
   Range rows{0, g.M}, mine{0, panels};  // this thread's rows and weight panels
@@ -297,4 +470,4 @@ void gemm_f32_matrix_driver(const GemmF32Args& a, ThreadSlice ts) {
   gemm_f32_blocked_driver<Isa>(g, ts);
 }
 
-}  // namespace dvr
+}  // namespace dvr::gemm_simd
