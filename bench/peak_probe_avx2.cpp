@@ -97,7 +97,7 @@ double int8_maddubs_avx2(int64_t iters) {
 // with ones and an int32 add: 4 instructions per 32 products where the peak loop has 3.
 double q8_0_tile_avx2_maddubs(int64_t iters) {
   const __m256i ones = _mm256_set1_epi16(1);
-  g_sink_f32 = run_tile_avx2(iters, 0, [ones](const TileOperands& t, __m256i(&s)[3][2]) {
+  g_sink_f32 = run_tile<TileAvx2>(iters, 0, [ones](const TileOperands& t, __m256i(&s)[3][2]) {
 #pragma GCC unroll 8
     for (int g = 0; g < 8; ++g) {
       __m256i w0, w1, a, b, p0, p1;

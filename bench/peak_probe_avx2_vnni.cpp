@@ -57,7 +57,7 @@ double int8_dpbusd_avx_vnni(int64_t iters) {
 // 0x80), each row's 4 codes broadcast, 6 vpdpbusd.
 double q8_0_tile_avx_vnni(int64_t iters) {
   const __m256i flip = _mm256_set1_epi8(static_cast<char>(0x80));
-  g_sink_f32 = run_tile_avx2(iters, 128, [flip](const TileOperands& t, __m256i(&s)[3][2]) {
+  g_sink_f32 = run_tile<TileAvx2>(iters, 128, [flip](const TileOperands& t, __m256i(&s)[3][2]) {
 #pragma GCC unroll 8
     for (int g = 0; g < 8; ++g) {
       __m256i w0, w1, a;

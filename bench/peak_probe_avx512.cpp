@@ -1,76 +1,19 @@
 // AVX-512 probes: 512-bit FMA, 512-bit VNNI vpdpbusd and the qgemm AVX-512 tile ceilings.
+// GCC 12 reports the self-initialised _mm512_undefined_ps() inside its own conversion intrinsics
+// (here and in the tile of peak_probe_tile.h).
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#pragma GCC diagnostic ignored "-Wuninitialized"
+
 #include <immintrin.h>
 
 #include "bench/peak_probe_tile.h"
 #include "bench/peak_probes.h"
-
-// GCC 12 reports the self-initialised _mm512_undefined_ps() inside its own conversion intrinsics.
-#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
-#pragma GCC diagnostic ignored "-Wuninitialized"
 
 namespace dvr::bench::probe {
 
 namespace {
 volatile float g_sink_f32;
 volatile int g_sink_i32;
-
-// The canonical update of one block for the 3 x 4 accumulators, as in the kernel.
-__attribute__((always_inline)) inline void tile_update(const TileOperands& t,
-                                                       const __m512i (&isum)[3][4],
-                                                       __m512 (&acc)[3][4]) {
-  __m512 dw[4];
-#pragma GCC unroll 4
-  for (int v = 0; v < 4; ++v)
-    dw[v] = _mm512_cvtph_ps(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(t.ws + 16 * v)));
-#pragma GCC unroll 3
-  for (int r = 0; r < 3; ++r) {
-    const __m512 dx = _mm512_set1_ps(t.dx(r));
-#pragma GCC unroll 4
-    for (int v = 0; v < 4; ++v)
-      acc[r][v] =
-          _mm512_fmadd_ps(_mm512_cvtepi32_ps(isum[r][v]), _mm512_mul_ps(dx, dw[v]), acc[r][v]);
-  }
-}
-
-__attribute__((always_inline)) inline void tile_start(const TileOperands& t, int32_t offset,
-                                                      __m512i (&isum)[3][4]) {
-#pragma GCC unroll 3
-  for (int r = 0; r < 3; ++r) {
-#pragma GCC unroll 4
-    for (int v = 0; v < 4; ++v) isum[r][v] = _mm512_set1_epi32(-offset * t.code_sum(r));
-  }
-}
-
-__attribute__((always_inline)) inline float tile_fold(const __m512 (&acc)[3][4]) {
-  __m512 s = _mm512_setzero_ps();
-#pragma GCC unroll 3
-  for (int r = 0; r < 3; ++r)
-#pragma GCC unroll 4
-    for (int v = 0; v < 4; ++v) s = _mm512_add_ps(s, acc[r][v]);
-  return _mm512_cvtss_f32(s);
-}
-
-// Runs `iters` blocks of the tile: block sums started at -offset * (code sum), the integer part
-// block_sums(operands, sums), the canonical update; returns a fold of the accumulators.
-template <class BlockSums>
-float run_tile(int64_t iters, int32_t offset, BlockSums block_sums) {
-  static const TileOperands operands;
-  __m512 acc[3][4];
-#pragma GCC unroll 3
-  for (int r = 0; r < 3; ++r)
-#pragma GCC unroll 4
-    for (int v = 0; v < 4; ++v) acc[r][v] = _mm512_setzero_ps();
-  for (int64_t i = 0; i < iters; ++i) {
-    // Opaque to the optimiser: the operands are re-read every block, as the kernel reads them.
-    const TileOperands* tp = &operands;
-    __asm__("" : "+r"(tp));
-    __m512i s[3][4];
-    tile_start(*tp, offset, s);
-    block_sums(*tp, s);
-    tile_update(*tp, s, acc);
-  }
-  return tile_fold(acc);
-}
 
 // One 4-k group of one row: its 4 codes broadcast, 4 vpdpbusd with the weight vectors w0..w3.
 // clang-format off
@@ -180,7 +123,7 @@ double int8_dpbusd_avx512(int64_t iters) {
 // codes broadcast, 12 vpdpbusd.
 double q8_0_tile_avx512(int64_t iters) {
   const __m512i flip = _mm512_set1_epi8(static_cast<char>(0x80));
-  g_sink_f32 = run_tile(iters, 128, [flip](const TileOperands& t, __m512i(&s)[3][4]) {
+  g_sink_f32 = run_tile<TileAvx512>(iters, 128, [flip](const TileOperands& t, __m512i(&s)[3][4]) {
 #pragma GCC unroll 8
     for (int g = 0; g < 8; ++g) {
       __m512i w0, w1, w2, w3, a;
@@ -210,7 +153,7 @@ double q8_0_tile_avx512(int64_t iters) {
 // (and, shift, and), each row's low and high codes broadcast, 24 vpdpbusd.
 double q4_0_tile_avx512(int64_t iters) {
   const __m512i low4 = _mm512_set1_epi8(0x0f);
-  g_sink_f32 = run_tile(iters, 8, [low4](const TileOperands& t, __m512i(&s)[3][4]) {
+  g_sink_f32 = run_tile<TileAvx512>(iters, 8, [low4](const TileOperands& t, __m512i(&s)[3][4]) {
 #pragma GCC unroll 4
     for (int c = 0; c < 4; ++c) {
       __m512i w0, w1, w2, w3, h0, h1, h2, h3, a, b;

@@ -2,7 +2,9 @@
 // The L1-resident operands of the qgemm tile ceilings (bench/peak_probes.h), laid out as the
 // kernels read them: weight vectors 64 bytes apart within a group, 4 vector columns 512 bytes
 // apart (q8_0; the q4_0 probe uses 256); 3 activation records 64 bytes apart (32 codes, then the
-// block scale at byte 32 and the code sum at byte 36); 4 x 16 binary16 weight scales.
+// block scale at byte 32 and the code sum at byte 36); 4 x 16 binary16 weight scales. And the
+// loop around a probe's integer part (run_tile: the block sums started and the canonical update,
+// as in the kernel), written once over the vector types of the 256-bit and 512-bit tiles.
 #include <immintrin.h>
 
 #include <cstdint>
@@ -37,69 +39,109 @@ struct alignas(64) TileOperands {
   }
 };
 
-#if defined(__AVX2__)
 // Internal linkage: the including files are compiled for different ISA levels.
 namespace {
 
-// The 256-bit tile (3 rows x 2 vectors): block sums started as the kernel starts them, and the
-// canonical update of one block.
-__attribute__((always_inline)) inline void tile_start_avx2(const TileOperands& t, int32_t offset,
-                                                           __m256i (&isum)[3][2]) {
+// The vector types of a tile: F (floats), I (int32 block sums) with kVecs vectors per row; and
+// the few operations of the canonical update.
+#if defined(__AVX2__)
+// 256-bit: 3 rows x 2 vectors (16 columns).
+struct TileAvx2 {
+  using F = __m256;
+  using I = __m256i;
+  static constexpr int kVecs = 2;
+  static I isplat(int32_t v) { return _mm256_set1_epi32(v); }
+  static F zero() { return _mm256_setzero_ps(); }
+  static F splat(float v) { return _mm256_set1_ps(v); }
+  // The binary16 weight scales of vector v.
+  static F scales(const uint16_t* ws, int v) {
+    return _mm256_cvtph_ps(_mm_loadu_si128(reinterpret_cast<const __m128i*>(ws + 8 * v)));
+  }
+  static F update(I isum, F dx, F dw, F acc) {
+    return _mm256_fmadd_ps(_mm256_cvtepi32_ps(isum), _mm256_mul_ps(dx, dw), acc);
+  }
+  static F add(F a, F b) { return _mm256_add_ps(a, b); }
+  static float first(F v) { return _mm256_cvtss_f32(v); }
+};
+#endif
+
+#if defined(__AVX512F__)
+// 512-bit: 3 rows x 4 vectors (64 columns).
+struct TileAvx512 {
+  using F = __m512;
+  using I = __m512i;
+  static constexpr int kVecs = 4;
+  static I isplat(int32_t v) { return _mm512_set1_epi32(v); }
+  static F zero() { return _mm512_setzero_ps(); }
+  static F splat(float v) { return _mm512_set1_ps(v); }
+  static F scales(const uint16_t* ws, int v) {
+    return _mm512_cvtph_ps(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(ws + 16 * v)));
+  }
+  static F update(I isum, F dx, F dw, F acc) {
+    return _mm512_fmadd_ps(_mm512_cvtepi32_ps(isum), _mm512_mul_ps(dx, dw), acc);
+  }
+  static F add(F a, F b) { return _mm512_add_ps(a, b); }
+  static float first(F v) { return _mm512_cvtss_f32(v); }
+};
+#endif
+
+// The tile: block sums started as the kernel starts them, and the canonical update of one block.
+template <class P>
+__attribute__((always_inline)) inline void tile_start(const TileOperands& t, int32_t offset,
+                                                      typename P::I (&isum)[3][P::kVecs]) {
 #pragma GCC unroll 3
   for (int r = 0; r < 3; ++r)
-#pragma GCC unroll 2
-    for (int v = 0; v < 2; ++v) isum[r][v] = _mm256_set1_epi32(-offset * t.code_sum(r));
+#pragma GCC unroll 4
+    for (int v = 0; v < P::kVecs; ++v) isum[r][v] = P::isplat(-offset * t.code_sum(r));
 }
 
-__attribute__((always_inline)) inline void tile_update_avx2(const TileOperands& t,
-                                                            const __m256i (&isum)[3][2],
-                                                            __m256 (&acc)[3][2]) {
-  __m256 dw[2];
-#pragma GCC unroll 2
-  for (int v = 0; v < 2; ++v)
-    dw[v] = _mm256_cvtph_ps(_mm_loadu_si128(reinterpret_cast<const __m128i*>(t.ws + 8 * v)));
+template <class P>
+__attribute__((always_inline)) inline void tile_update(const TileOperands& t,
+                                                       const typename P::I (&isum)[3][P::kVecs],
+                                                       typename P::F (&acc)[3][P::kVecs]) {
+  typename P::F dw[P::kVecs];
+#pragma GCC unroll 4
+  for (int v = 0; v < P::kVecs; ++v) dw[v] = P::scales(t.ws, v);
 #pragma GCC unroll 3
   for (int r = 0; r < 3; ++r) {
-    const __m256 dx = _mm256_set1_ps(t.dx(r));
-#pragma GCC unroll 2
-    for (int v = 0; v < 2; ++v)
-      acc[r][v] =
-          _mm256_fmadd_ps(_mm256_cvtepi32_ps(isum[r][v]), _mm256_mul_ps(dx, dw[v]), acc[r][v]);
+    const typename P::F dx = P::splat(t.dx(r));
+#pragma GCC unroll 4
+    for (int v = 0; v < P::kVecs; ++v) acc[r][v] = P::update(isum[r][v], dx, dw[v], acc[r][v]);
   }
 }
 
-__attribute__((always_inline)) inline float tile_fold_avx2(const __m256 (&acc)[3][2]) {
-  __m256 s = _mm256_setzero_ps();
+template <class P>
+__attribute__((always_inline)) inline float tile_fold(const typename P::F (&acc)[3][P::kVecs]) {
+  typename P::F s = P::zero();
 #pragma GCC unroll 3
   for (int r = 0; r < 3; ++r)
-#pragma GCC unroll 2
-    for (int v = 0; v < 2; ++v) s = _mm256_add_ps(s, acc[r][v]);
-  return _mm256_cvtss_f32(s);
+#pragma GCC unroll 4
+    for (int v = 0; v < P::kVecs; ++v) s = P::add(s, acc[r][v]);
+  return P::first(s);
 }
 
 // Runs `iters` blocks of the tile: block sums started at -offset * (code sum), the integer part
 // block_sums(operands, sums), the canonical update; returns a fold of the accumulators.
-template <class BlockSums>
-float run_tile_avx2(int64_t iters, int32_t offset, BlockSums block_sums) {
+template <class P, class BlockSums>
+float run_tile(int64_t iters, int32_t offset, BlockSums block_sums) {
   static const TileOperands operands;
-  __m256 acc[3][2];
+  typename P::F acc[3][P::kVecs];
 #pragma GCC unroll 3
   for (int r = 0; r < 3; ++r)
-#pragma GCC unroll 2
-    for (int v = 0; v < 2; ++v) acc[r][v] = _mm256_setzero_ps();
+#pragma GCC unroll 4
+    for (int v = 0; v < P::kVecs; ++v) acc[r][v] = P::zero();
   for (int64_t i = 0; i < iters; ++i) {
     // Opaque to the optimiser: the operands are re-read every block, as the kernel reads them.
     const TileOperands* tp = &operands;
     __asm__("" : "+r"(tp));
-    __m256i s[3][2];
-    tile_start_avx2(*tp, offset, s);
+    typename P::I s[3][P::kVecs];
+    tile_start<P>(*tp, offset, s);
     block_sums(*tp, s);
-    tile_update_avx2(*tp, s, acc);
+    tile_update<P>(*tp, s, acc);
   }
-  return tile_fold_avx2(acc);
+  return tile_fold<P>(acc);
 }
 
 }  // namespace
-#endif
 
 }  // namespace dvr::bench::probe
