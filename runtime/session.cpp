@@ -202,6 +202,13 @@ void Session::run() {
   last_run_ms_ = static_cast<double>(t1 - t0) * 1e-6;
 }
 
+void Session::run_nodes(size_t begin, size_t end) {
+  if (!plan_) throw Error("session: compile() has not been called");
+  if (threads_ != 1) throw Error("session: run_nodes() needs a one-thread session");
+  if (begin > end || end > step_ptrs_.size()) throw Error("session: run_nodes() range out of the plan");
+  for (size_t i = begin; i < end; ++i) step_ptrs_[i]->run({0, 1});
+}
+
 uint64_t fnv1a64(const void* data, size_t n, uint64_t h) {
   const unsigned char* p = static_cast<const unsigned char*>(data);
   for (size_t i = 0; i < n; ++i) {

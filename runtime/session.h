@@ -86,6 +86,10 @@ class Session {
 
   // One cycle over the compiled plan on the session's threads. No heap allocation.
   void run();
+  // Plan nodes [begin, end) on the calling thread alone, in plan order; no timing. Only a
+  // one-thread session (threads() == 1) runs whole nodes this way; otherwise it throws. Running
+  // every node in consecutive ranges is one run(): instruction counts per stage use it.
+  void run_nodes(size_t begin, size_t end);
 
   // Wall time of the last run and, with profiling on, of each node (ms, in plan order).
   double last_run_ms() const { return last_run_ms_; }

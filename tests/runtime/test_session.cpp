@@ -121,6 +121,32 @@ TEST(Session, OutputIsIdenticalAtEveryLevelAndThreadCount) {
   }
 }
 
+TEST(Session, RunNodesInConsecutiveRangesIsOneRun) {
+  const std::string path = temp_model("mlp-tiny");
+  SessionOptions o;
+  o.threads = 1;
+  auto ref = Session::load(path);
+  ref->compile(o);
+  fill(*ref);
+  ref->run();
+  auto s = Session::load(path);
+  s->compile(o);
+  fill(*s);
+  const size_t n = s->plan().nodes().size();
+  ASSERT_GE(n, 2u);
+  s->run_nodes(0, n / 2);
+  s->run_nodes(n / 2, n / 2);  // empty
+  s->run_nodes(n / 2, n);
+  const TensorRef y0 = ref->output("y"), y = s->output("y");
+  ASSERT_EQ(y.nbytes(), y0.nbytes());
+  EXPECT_EQ(std::memcmp(y.data, y0.data, y.nbytes()), 0);
+  EXPECT_THROW(s->run_nodes(0, n + 1), Error);
+  EXPECT_THROW(s->run_nodes(1, 0), Error);
+  o.threads = 2;
+  s->compile(o);
+  EXPECT_THROW(s->run_nodes(0, n), Error);  // one-thread sessions only
+}
+
 TEST(Session, MlpAgreesWithADoublePrecisionForwardPass) {
   const std::string path = temp_model("mlp-tiny");
   auto s = Session::load(path);
