@@ -21,6 +21,8 @@ PACKAGES=(
   libeigen3-dev
   libopencv-core-dev libopencv-imgproc-dev libopencv-imgcodecs-dev
   libdnnl-dev libbenchmark-dev googletest
+  # the instruction-count gate (tests/perf): callgrind and its client-request header
+  valgrind
   # the PyTorch reference model and export tools run on /usr/bin/python3
   python3 python3-numpy python3-torch
   python3-sentencepiece
