@@ -163,7 +163,8 @@ if(NOT DVR_KERNELS_ONLY)
              COMMAND test_vla --gtest_color=no --gtest_filter=VlaExactness.*:VlaSession.*)
     set_tests_properties(test_vla_golden_q8_vision test_vla_q8_vision PROPERTIES
                          FIXTURES_REQUIRED vla_tiny_q8_vision ENVIRONMENT "${_dvr_vla_q8v_env}")
-    # Instruction counts per stage against a stored baseline (tests/perf/README.md).
+    # Instruction counts per stage against a stored baseline, and the wall-time A/B script
+    # (tests/perf/README.md).
     add_subdirectory(perf)
     # Medium: full widths, 2 views, 2 LLM layers over 301 tokens (a 1.0 GB file, ~1 min).
     if(EXISTS "${DVR_VOCAB_DIR}/trajectory_anchors_8192.npy")

@@ -21,3 +21,10 @@ if(DVR_ARCH STREQUAL "x86_64" AND CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE
   set_tests_properties(perf_gate_vla_tiny_q8_vision PROPERTIES FIXTURES_REQUIRED vla_tiny_q8_vision
                        LABELS perf)
 endif()
+
+# The wall-time A/B script (scripts/ab_latency.py), one binary against itself in a few seconds.
+add_test(NAME test_ab_latency
+         COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/test_ab_latency.py $<TARGET_FILE:diffvla>
+                 ${CMAKE_CURRENT_BINARY_DIR}/../vla_tiny_seed1.dvr ${PROJECT_SOURCE_DIR}/tests/golden/e2e_tiny/scene
+                 ${CMAKE_CURRENT_BINARY_DIR}/ab)
+set_tests_properties(test_ab_latency PROPERTIES FIXTURES_REQUIRED vla_tiny_model)
