@@ -208,7 +208,7 @@ def main():
     for n in notes:
         print("  note: " + n)
     if problems:
-        fail("\n  ".join([""] + problems) + "\n  for a change that is meant (an improvement too), " + refresh)
+        fail("the instruction counts moved:" + "\n  ".join([""] + problems) + "\n  for a change that is meant (an improvement too), " + refresh)
     print("perf gate: ok")
     return 0
 
