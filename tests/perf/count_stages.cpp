@@ -7,7 +7,7 @@
 // (runtime/planning_result.h stage_times) at a time: callgrind collects only inside each run and
 // dumps its counts with the trigger "stage:<name>:<first node>". The gate sums the dumps per
 // stage. stdout is one JSON object: what the counts depend on (compiler, flags, C library, level,
-// profile, threads, the model's metadata CRC) and the runs.
+// profile, threads, the model's metadata CRC, the host CPU) and the runs.
 //
 // Usage: count_stages --model FILE --scene DIR [--level avx2] [--profile exact]
 //        count_stages --provenance   (the build's part of that object only, no valgrind needed)
@@ -25,6 +25,7 @@
 #include "kernels/core/level.h"
 #include "kernels/core/profile.h"
 #include "runtime/build_info.h"
+#include "runtime/latency.h"
 #include "runtime/planning_result.h"
 #include "runtime/scene.h"
 #include "runtime/session.h"
@@ -151,6 +152,7 @@ int run(int argc, char** argv) {
   std::snprintf(crc, sizeof crc, "%08x", s->model().metadata_crc32());
   j.key("model_metadata_crc32").value(crc);
   j.key("config").value(s->model().get_string("diffvla_pp.config"));
+  j.key("host_cpu").value(dvr::cpu_model_name());
   j.key("level").value(dvr::level_name(s->plan().options().level));
   j.key("profile").value(dvr::profile_name(s->plan().options().profile));
   j.key("threads").value(s->threads());

@@ -28,7 +28,9 @@ import time
 # What the counts depend on: a baseline is only comparable with counts made the same way.
 COMPARED = ("valgrind", "compiler", "flags", "libc", "level", "profile", "threads")
 # Recorded for the reader; a difference is reported but is no failure by itself.
-NOTED = ("config", "model_metadata_crc32", "model", "scene")
+# The host CPU only matters through what valgrind's emulated CPU passes on to the C library's
+# choice of memcpy and the like, which the fixed ISA level does not cover.
+NOTED = ("config", "model_metadata_crc32", "model", "scene", "host_cpu")
 
 
 def fail(msg):
@@ -147,6 +149,7 @@ def main():
     measured = {"valgrind": vg_version, "compiler": now["compiler"], "flags": now["flags"], "libc": now["libc"],
                 "level": now["level"], "profile": now["profile"], "threads": now["threads"],
                 "config": now["config"], "model_metadata_crc32": now["model_metadata_crc32"],
+                "host_cpu": now["host_cpu"],
                 "model": os.path.basename(args.model), "scene": os.path.relpath(args.scene, os.path.dirname(
                     os.path.abspath(args.baseline)))}
     old = None
