@@ -9,6 +9,7 @@
 // group's first head) are contiguous in the locations / offsets and weights.
 #include <algorithm>
 #include <cstdint>
+#include <type_traits>
 
 #include "kernels/core/zeros.h"
 #include "kernels/msda/msda.h"
@@ -145,36 +146,16 @@ void zero_unseen_rows(const MsdaCamerasArgs& a, Range qs) {
   }
 }
 
-// Calls Run<V>::items(...) with V = head_dim / 8 (1 .. 8).
-template <template <int> class Run, class... T>
-void with_head_dim(int32_t head_dim, T&&... args) {
-  switch (head_dim / 8) {
-    case 1:
-      Run<1>::items(args...);
-      break;
-    case 2:
-      Run<2>::items(args...);
-      break;
-    case 3:
-      Run<3>::items(args...);
-      break;
-    case 4:
-      Run<4>::items(args...);
-      break;
-    case 5:
-      Run<5>::items(args...);
-      break;
-    case 6:
-      Run<6>::items(args...);
-      break;
-    case 7:
-      Run<7>::items(args...);
-      break;
-    case 8:
-      Run<8>::items(args...);
-      break;
-    default:
-      break;
+// Calls f(std::integral_constant<int, D>{}) with D = 8 * (head_dim / 8) for D = 8, 16, ..., 64
+// (nothing otherwise).
+template <int D = 8, class F>
+void with_head_dim(int32_t head_dim, F&& f) {
+  if constexpr (D <= 64) {
+    if (head_dim / 8 == D / 8) {
+      f(std::integral_constant<int, D>{});
+    } else {
+      with_head_dim<D + 8>(head_dim, f);
+    }
   }
 }
 
