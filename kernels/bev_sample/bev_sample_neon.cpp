@@ -1,61 +1,26 @@
-// NEON variant: per point, lanes over channels in blocks of 64 (16 accumulators), then 4, then
-// single channels; corners in canonical order within every block.
+// NEON BEV sampling: bev_sample_simd.h over 4-lane vectors (64-channel blocks of 16
+// accumulators), ordinary stores only.
 #include <arm_neon.h>
 
-#include <cmath>
-
-#include "kernels/bev_sample/bev_sample.h"
+#include "kernels/bev_sample/bev_sample_simd.h"
+#include "kernels/simd/vec_neon.h"
 
 namespace dvr {
 
 namespace {
 
-template <int NV>
-inline void block(const float* bev, int32_t channels, const BevSampleTableEntry& e, int32_t c,
-                  float* out) {
-  float32x4_t acc[NV];
-  for (int i = 0; i < NV; ++i) acc[i] = vdupq_n_f32(0.0f);
-  for (int k = 0; k < 4; ++k) {
-    if (e.index[k] < 0) continue;
-    const float32x4_t w = vdupq_n_f32(e.weight[k]);
-    const float* px = bev + static_cast<int64_t>(e.index[k]) * channels + c;
-    for (int i = 0; i < NV; ++i) acc[i] = vfmaq_f32(acc[i], w, vld1q_f32(px + 4 * i));
-  }
-  for (int i = 0; i < NV; ++i) vst1q_f32(out + c + 4 * i, acc[i]);
-}
-
-void weighted_sum(const float* bev, int32_t channels, const BevSampleTableEntry& e, float* out) {
-  int32_t c = 0;
-  for (; c + 64 <= channels; c += 64) block<16>(bev, channels, e, c, out);
-  for (; c + 4 <= channels; c += 4) block<1>(bev, channels, e, c, out);
-  for (; c < channels; ++c) {
-    float acc = 0.0f;
-    for (int k = 0; k < 4; ++k) {
-      if (e.index[k] >= 0)
-        acc = std::fma(e.weight[k], bev[static_cast<int64_t>(e.index[k]) * channels + c], acc);
-    }
-    out[c] = acc;
-  }
-}
+struct BevSampleNeon : simd::Neon {
+  static constexpr bool kStreamStores = false;
+};
 
 }  // namespace
 
 void bev_sample_neon(const BevSampleArgs& a, ThreadSlice ts) {
-  const BevAxis ax = bev_sample_axis(a.width, a.half_extent_m);
-  const BevAxis ay = bev_sample_axis(a.height, a.half_extent_m);
-  const Range pts = split_range(a.points, ts);
-  for (int64_t n = pts.begin; n < pts.end; ++n) {
-    const BevSampleTableEntry e =
-        bev_sample_entry(a.xy[2 * n], a.xy[2 * n + 1], a.height, a.width, ax, ay);
-    weighted_sum(a.bev, a.channels, e, a.out + n * a.ldo);
-  }
+  bev_sample_simd::bev_sample<BevSampleNeon>(a, ts);
 }
 
 void bev_sample_table_neon(const BevSampleTableArgs& a, ThreadSlice ts) {
-  const Range pts = split_range(a.points, ts);
-  for (int64_t n = pts.begin; n < pts.end; ++n) {
-    weighted_sum(a.bev, a.channels, a.table[n], a.out + n * a.ldo);
-  }
+  bev_sample_simd::bev_sample_table<BevSampleNeon>(a, ts);
 }
 
 }  // namespace dvr
