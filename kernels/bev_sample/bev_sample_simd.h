@@ -43,10 +43,12 @@ inline void block(const float* bev, int32_t channels, const BevSampleTableEntry&
   if constexpr (kStream) {
     if (reinterpret_cast<uintptr_t>(out + c) % sizeof(typename T::V) == 0) {
       for (int i = 0; i < NV; ++i) T::stream(out + c + T::W * i, acc[i]);
-      return;
+    } else {
+      for (int i = 0; i < NV; ++i) T::store(out + c + T::W * i, acc[i]);
     }
+  } else {
+    for (int i = 0; i < NV; ++i) T::store(out + c + T::W * i, acc[i]);
   }
-  for (int i = 0; i < NV; ++i) T::store(out + c + T::W * i, acc[i]);
 }
 
 template <class T, bool kStream>

@@ -12,7 +12,7 @@ namespace dvr {
 namespace {
 
 struct MsdaAvx2 : simd::Avx2 {
-  static constexpr bool kBranchFree = false;
+  static constexpr bool kBranchFree = false, kOutOfLineItems = true;
   static constexpr int kMaxGroup = 4, kAccumulators = 14;
 
   using IM = I;

@@ -16,7 +16,7 @@ namespace dvr {
 namespace {
 
 struct MsdaAvx512 : simd::Avx512 {
-  static constexpr bool kBranchFree = true;
+  static constexpr bool kBranchFree = true, kOutOfLineItems = false;
   static constexpr int kMaxGroup = 8, kAccumulators = 28;
 
   using IM = __mmask16;

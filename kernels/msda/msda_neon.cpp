@@ -11,7 +11,7 @@ namespace dvr {
 namespace {
 
 struct MsdaNeon : simd::Neon {
-  static constexpr bool kBranchFree = false;
+  static constexpr bool kBranchFree = false, kOutOfLineItems = true;
   static constexpr int kMaxGroup = 4, kAccumulators = 28;
 
   using IM = uint32x4_t;

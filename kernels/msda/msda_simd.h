@@ -33,18 +33,23 @@
 //     (vbroadcastss is a load); NEON loads a sample's four weights as one vector from a table
 //     interleaved by sample (vst4q) and multiplies by lane (fmla v.4s, v.s[k]), with no broadcast.
 //   Reference points (msda_cameras). x86 permutes a register holding the pair's anchors (a gather
-//     when more anchors than a register holds); NEON has no 32-bit lane permute or gather and
-//     loads each lane's anchor from its own address.
+//     when more anchors than a register holds); NEON has no gather and no variable permute of
+//     32-bit lanes (TBL indexes bytes), so it loads each lane's anchor from its own address.
 //   (u, v) deinterleave and partial vectors: T::load_uv / T::load_first (AVX2 shuffles and
 //     maskload, AVX-512 two-source permutes and masked loads, NEON vld2q and a copied tail).
 //
 // T provides, besides the kernels/simd float traits (V, W, load, store, zero, splat, sub, mul,
 // div, fmadd, select, isplat, iadd):
 //   kBranchFree                 true: PointerTaps, false: OffsetTaps
+//   kOutOfLineItems             true: each item's accumulation is a call (AVX2, NEON: inlined
+//                               into the walk, the loops of every head dim share one function's
+//                               registers, and AVX2's 16 spill their loop invariants); false:
+//                               inlined (AVX-512: 32 registers, and a call costs at the 32
+//                               samples of a BEV self-attention item)
 //   kMaxGroup, kAccumulators    at most kMaxGroup heads interleaved, at most kAccumulators
 //                               accumulator registers among them (G below)
 //   IM                          an int32 lane mask
-//   iload(p), istore(p, v)      int32 vectors at 64-byte aligned tables (LevelTable, tap tables)
+//   iload(p), istore(p, v)      int32 vectors at vector-aligned tables (LevelTable, tap tables)
 //   imul(a, b)                  int32 lane product (low 32 bits); igreater(a, b): a > b -> IM;
 //                               iand(IM, IM) -> IM
 //   floor(v), to_int(v)         round toward -inf; truncation to int32 (exact for the integral,
@@ -52,8 +57,9 @@
 //   select_greater(a, b)        (a > b) ? a : b;  select_less(a, b): (a < b) ? a : b, bit for bit
 //   load_uv(loc, count, u, v)   the first min(count, W) (u, v) pairs at loc deinterleaved, zeros
 //                               above; load_first(p, count): min(count, W) floats, zeros above
-//   add_ref(ref, anchors, anchor2, u, v)   u = ref[anchor2[lane]] + u, v = ref[anchor2[lane] + 1] +
-//   v OffsetTaps:  bit_where(IM, bit), ior(a, b); store_weights(w, j, w0, w1, w2, w3),
+//   add_ref(ref, anchors, anchor2, u, v)
+//                               u = ref[anchor2[lane]] + u, v = ref[anchor2[lane] + 1] + v
+//   OffsetTaps:  bit_where(IM, bit), ior(a, b); store_weights(w, j, w0, w1, w2, w3),
 //                SampleWeights sample_weights(w, s), fma_weight<K>(sw, x, acc) = acc + w_K x
 //   PointerTaps: store_pointers(p, IM inside, I offsets, base): base + offsets where inside,
 //                kZeros elsewhere, as W pointers at p
@@ -272,8 +278,7 @@ constexpr int heads_per_group() {
   return g;
 }
 
-// Out of line, one function per head dim: inlined into the walk, the accumulation loops of every
-// head dim share one function's register allocation and GCC spills their loop invariants.
+// One item's accumulation, out of line: one function per head dim (see kOutOfLineItems).
 template <class T, int D>
 [[gnu::noinline]] void accumulate_item(const Taps<T>& t, const Item& it, int per_head,
                                        int64_t ldv) {
@@ -286,7 +291,11 @@ void run_items(const LevelTable& lt, int64_t ldv, Cursor cursor) {
   for (; cursor.valid(); cursor.advance()) {
     const Item it = cursor.item();
     build_taps<T>(lt, it, &taps);
-    accumulate_item<T, D>(taps, it, lt.per_head, ldv);
+    if constexpr (T::kOutOfLineItems) {
+      accumulate_item<T, D>(taps, it, lt.per_head, ldv);
+    } else {
+      accumulate_rest<T, D, heads_per_group<T, D>()>(taps, it, 0, lt.per_head, ldv);
+    }
   }
 }
 
