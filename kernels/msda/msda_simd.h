@@ -64,7 +64,6 @@
 //   PointerTaps: store_pointers(p, IM inside, I offsets, base): base + offsets where inside,
 //                kZeros elsewhere, as W pointers at p
 //   Channels with W not dividing D (AVX-512, D % 16 = 8): store_first(p, count, v)
-#include <algorithm>
 #include <cstdint>
 #include <type_traits>
 
