@@ -7,10 +7,6 @@
 #include "kernels/msda/msda_simd.h"
 #include "kernels/simd/vec_avx512.h"
 
-// GCC 12 reports the self-initialised _mm512_undefined_ps() inside its own gather intrinsics.
-#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
-#pragma GCC diagnostic ignored "-Wuninitialized"
-
 namespace dvr {
 
 namespace {
