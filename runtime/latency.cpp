@@ -98,6 +98,13 @@ void write_latency_json(JsonWriter& j, const LatencySamples& l) {
     j.value(l.first_cycle_ms);
   else
     j.null();
+  j.key("deadline");
+  if (l.deadline_ms > 0) {
+    j.begin_object().key("ms").value(l.deadline_ms).key("overruns").value(l.deadline_overruns);
+    j.key("stopped").value(l.deadline_stops).end_object();
+  } else {
+    j.null();
+  }
   j.key("stages").begin_object();
   for (size_t k = 0; k < l.stages.size(); ++k) {
     j.key(l.stages[k]);

@@ -32,6 +32,9 @@ struct LatencySamples {
   std::vector<std::string> stages;
   std::vector<double> cycle_ms;
   std::vector<std::vector<double>> stage_ms;  // [cycle][stage], in the order of `stages`
+  double deadline_ms = 0;          // the per-cycle deadline, 0: none
+  int64_t deadline_overruns = 0;   // timed cycles that passed it
+  int64_t deadline_stops = 0;      // ... and were stopped
 
   // Appends one cycle; the stage names must be those of the first cycle added, in its order.
   void add(double cycle, const std::vector<StageTime>& stage_times);

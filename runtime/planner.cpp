@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 
 #include "kernels/arbiter/arbiter.h"
@@ -71,6 +72,7 @@ std::unique_ptr<Planner> Planner::create(const std::string& path, const PlannerO
   std::unique_ptr<Planner> p(new Planner());
   p->options_ = options;
   p->cycle_ = Session::load(path, verify_checksums);
+  p->cycle_->set_deadline(options.deadline_ms, options.stop_at_deadline);  // checks the value
   const ModelFile& m = p->cycle_->model();
   const bool diffvla = m.get_string("diffvla_pp.graph") == "diffvla_pp";
   const bool has_vla = diffvla && model_has_branch(m, "vla");
@@ -291,6 +293,28 @@ PlanningResult Planner::read_result() const {
     apply_output_contract(&r);
     return r;
   }
+  const Session::DeadlineReport& d = cycle_->last_deadline();
+  auto note_overrun = [&](PlanningResult* out) {
+    if (!d.overrun) return;
+    const size_t nodes = cycle_->plan().graph().nodes().size();
+    const size_t running = d.first_late_node == 0 ? 0 : std::min(d.first_late_node, nodes) - 1;
+    out->deadline_overrun = true;
+    out->overrun_stage = node_stage(*cycle_, running);
+    out->overrun_node = cycle_->plan().graph().nodes()[running].name;
+    out->overrun_ms = d.over_ms;
+  };
+  if (d.stopped) {
+    // The nodes after the deadline did not run: the outputs are incomplete and are not read.
+    note_overrun(&r);
+    char why[96];
+    std::snprintf(why, sizeof why, "the cycle passed its deadline of %.3f ms", d.deadline_ms);
+    r.status = CycleStatus::deadline_exceeded;
+    r.status_reason = std::string(why) + " in stage " + r.overrun_stage + " (node " + r.overrun_node +
+                      ") and was stopped: no plan is returned";
+    r.vla.rate = vla_rate_name(rate_);
+    apply_output_contract(&r);
+    return r;
+  }
   const int choice = cycle_->plan().graph().find_tensor("choice.index");
   if (choice >= 0) {
     r = read_planning_result(*cycle_);
@@ -319,6 +343,7 @@ PlanningResult Planner::read_result() const {
   r.vla.motion[0] = usage_.motion.x;
   r.vla.motion[1] = usage_.motion.y;
   r.vla.motion[2] = usage_.motion.yaw;
+  note_overrun(&r);
   return r;
 }
 

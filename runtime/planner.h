@@ -57,6 +57,11 @@ struct PlannerOptions {
   int vla_threads = 0;  // asynchronous: the VLA plan's threads (0: half, at least 1); the cycle
                         // plan takes the others (at least 1)
   double staleness_ms = 2000;  // asynchronous: older VLA results are ignored
+  // A per-cycle deadline for the cycle plan (ms; 0: none). A cycle that passes it reports the
+  // overrun (stage, node, ms over) in its result; with stop_at_deadline no node starts after it
+  // and the cycle fails with CycleStatus::deadline_exceeded (no plan is returned).
+  double deadline_ms = 0;
+  bool stop_at_deadline = false;
 };
 
 // One cycle's time (ms, any fixed origin) and ego pose, supplied by the caller.

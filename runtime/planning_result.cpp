@@ -34,6 +34,7 @@ const char* cycle_status_name(CycleStatus s) {
     case CycleStatus::no_valid_candidate: return "no_valid_candidate";
     case CycleStatus::filter_inactive: return "filter_inactive";
     case CycleStatus::non_finite_plan: return "non_finite_plan";
+    case CycleStatus::deadline_exceeded: return "deadline_exceeded";
   }
   return "?";
 }
@@ -111,7 +112,9 @@ PlanningResult read_planning_result(const Session& s) {
   return r;
 }
 
-std::vector<StageTime> stage_times(const Session& s, const std::vector<double>& node_ms) {
+namespace {
+
+std::string stage_of(const Plan& p, size_t i) {
   static const std::pair<const char*, const char*> kStages[] = {
       {"e2e.backbone", "backbone"}, {"e2e.neck", "neck"},        {"e2e.encoder", "encoder"},
       {"e2e.bev", "encoder"},       {"e2e.agents", "agents"},    {"e2e.seg", "segmentation"},
@@ -122,20 +125,28 @@ std::vector<StageTime> stage_times(const Session& s, const std::vector<double>& 
       {"vla.sequence", "vla_llm"},  {"vla.llm", "vla_llm"},      {"vla.command", "vla_llm"},
       {"vla.waypoint", "vla_waypoint"}, {"vla.plan", "vla_scoring"}, {"vla.scorer", "vla_scoring"},
       {"vla.arbiter", "arbiter"}};
+  if (p.graph().nodes()[i].op == "resize_normalize") return "preprocess";
+  std::string name = p.graph().nodes()[i].name;
+  const size_t slash = name.find('/');  // per-camera nodes are named "<CAM>/<name>"
+  if (slash != std::string::npos) name = name.substr(slash + 1);
+  for (const auto& st : kStages)
+    if (name.rfind(st.first, 0) == 0) return st.second;
+  return "other";
+}
+
+}  // namespace
+
+std::string node_stage(const Session& s, size_t node) {
+  const Plan& p = s.plan();
+  if (node >= p.graph().nodes().size()) return "end";
+  return stage_of(p, node);
+}
+
+std::vector<StageTime> stage_times(const Session& s, const std::vector<double>& node_ms) {
   std::vector<StageTime> out;
   const Plan& p = s.plan();
   for (size_t i = 0; i < p.graph().nodes().size(); ++i) {
-    std::string name = p.graph().nodes()[i].name;
-    const size_t slash = name.find('/');  // per-camera nodes are named "<CAM>/<name>"
-    if (slash != std::string::npos) name = name.substr(slash + 1);
-    std::string stage = "other";
-    for (const auto& st : kStages) {
-      if (name.rfind(st.first, 0) == 0) {
-        stage = st.second;
-        break;
-      }
-    }
-    if (p.graph().nodes()[i].op == "resize_normalize") stage = "preprocess";
+    const std::string stage = stage_of(p, i);
     StageTime* t = nullptr;
     for (StageTime& e : out)
       if (e.stage == stage) t = &e;
@@ -190,6 +201,12 @@ std::string planning_result_json(const Session& s, const PlanningResult& r, cons
   j.key("filter").begin_object().key("kept").value(r.kept).key("dropped").value(r.dropped);
   j.key("all_dropped").value(r.all_dropped).key("candidates").value(r.candidates);
   j.key("valid").value(r.valid).key("informative").value(r.informative).end_object();
+  j.key("deadline").begin_object().key("overrun").value(r.deadline_overrun);
+  if (r.deadline_overrun) {
+    j.key("stage").value(r.overrun_stage).key("node").value(r.overrun_node);
+    j.key("over_ms").value(r.overrun_ms);
+  }
+  j.end_object();
   write_latency_json(j, latency);
   j.key("memory").begin_object().key("arena_bytes").value(p.arena_bytes());
   j.key("arena_lower_bound_bytes").value(p.arena_lower_bound()).key("weight_bytes").value(p.weight_bytes());

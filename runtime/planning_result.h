@@ -54,6 +54,7 @@ enum class CycleStatus : uint8_t {
   no_valid_candidate = 2,  // every E2E candidate has a non-finite waypoint, sub-score or score
   filter_inactive = 3,     // the drivable-area filter could judge no candidate
   non_finite_plan = 4,     // the chosen trajectory or its score is not finite
+  deadline_exceeded = 5,   // the cycle passed its deadline and was stopped (stop_at_deadline)
 };
 const char* cycle_status_name(CycleStatus s);
 // The exit code of `diffvla run` for a failed cycle (0 ok, 1 error, 2 usage).
@@ -75,6 +76,11 @@ struct PlanningResult {
   int candidates = 0;         // the vocabulary size
   int valid = 0;              // candidates with finite waypoints, sub-scores and score
   int informative = 0;        // candidates with a waypoint the filter could judge
+  // The cycle's deadline (PlannerOptions::deadline_ms): passed or not, the stage and node that
+  // were running when it passed, and by how much the cycle ran over (ms).
+  bool deadline_overrun = false;
+  std::string overrun_stage, overrun_node;
+  double overrun_ms = 0;
   bool vla_available = false;
   float e2e_score = 0;  // s^E2E: the best surviving E2E entry's ranking score
   VlaOutcome vla;
@@ -97,6 +103,8 @@ void write_arbiter_json(JsonWriter& j, const PlanningResult& r);
 // Per-node times (plan order, e.g. Session::node_ms or means over runs) grouped by stage
 // (preprocess, backbone, neck, encoder, agents, segmentation, planning, scorer, drivable, filter).
 std::vector<StageTime> stage_times(const Session& session, const std::vector<double>& node_ms);
+// The stage of plan node `node` (as stage_times groups them).
+std::string node_stage(const Session& session, size_t node);
 
 // The result as JSON, with the latency distributions of `latency` and the run's provenance
 // (runtime/latency.h).

@@ -254,13 +254,28 @@ void run_step(void* steps, size_t i, ThreadSlice ts) { static_cast<Step* const*>
 
 }  // namespace
 
+void Session::set_deadline(double ms, bool stop) {
+  if (!(ms >= 0 && ms <= 1e9)) throw Error("session: the deadline must be 0 to 1e9 ms");
+  deadline_ms_ = ms;
+  stop_at_deadline_ = stop && ms > 0;
+}
+
 void Session::run() {
   if (!plan_) throw Error("session: compile() has not been called");
   Step* const* steps = step_ptrs_.data();
   const size_t n = step_ptrs_.size();
   const int64_t t0 = WorkerPool::now_ns();
+  const int64_t deadline = deadline_ms_ > 0 ? t0 + static_cast<int64_t>(deadline_ms_ * 1e6) : 0;
+  size_t ran = n, late = n;
   if (threads_ == 1) {
     for (size_t i = 0; i < n; ++i) {
+      if (deadline != 0 && late == n && WorkerPool::now_ns() > deadline) {
+        late = i;
+        if (stop_at_deadline_) {
+          ran = i;
+          break;
+        }
+      }
       steps[i]->run({0, 1});
       if (profiling_) node_end_ns_[i].store(WorkerPool::now_ns(), std::memory_order_relaxed);
     }
@@ -270,18 +285,30 @@ void Session::run() {
     job.ctx = const_cast<Step**>(steps);
     job.tasks = n;
     job.task_end_ns = profiling_ ? node_end_ns_.get() : nullptr;
-    pool_->run(job);
+    job.deadline_ns = deadline;
+    job.stop_at_deadline = stop_at_deadline_;
+    const PoolRunResult pr = pool_->run(job);
+    ran = pr.tasks_run;
+    late = pr.late_task;
   }
   const int64_t t1 = WorkerPool::now_ns();
   if (profiling_) {
     int64_t prev = t0;
     for (size_t i = 0; i < n; ++i) {
-      const int64_t end = node_end_ns_[i].load(std::memory_order_relaxed);
+      const int64_t end = i < ran ? node_end_ns_[i].load(std::memory_order_relaxed) : prev;
       node_ms_[i] = static_cast<double>(end - prev) * 1e-6;
       prev = end;
     }
   }
   last_run_ms_ = static_cast<double>(t1 - t0) * 1e-6;
+  deadline_report_ = DeadlineReport{};
+  deadline_report_.deadline_ms = deadline_ms_;
+  if (deadline != 0 && (late < n || t1 > deadline)) {
+    deadline_report_.overrun = true;
+    deadline_report_.stopped = ran < n;
+    deadline_report_.first_late_node = late;
+    deadline_report_.over_ms = static_cast<double>(t1 - deadline) * 1e-6;
+  }
 }
 
 void Session::run_nodes(size_t begin, size_t end) {

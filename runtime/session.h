@@ -107,6 +107,22 @@ class Session {
   // every node in consecutive ranges is one run(): instruction counts per stage use it.
   void run_nodes(size_t begin, size_t end);
 
+  // A time limit for each run (ms from the start of run(); 0: none). It is checked before every
+  // node starts. Without `stop` a late run still runs to the end and last_deadline() says so;
+  // with `stop` no node starts after the deadline (the nodes already running finish), so the
+  // outputs of a stopped run are incomplete and must not be read as a result.
+  void set_deadline(double ms, bool stop);
+  struct DeadlineReport {
+    double deadline_ms = 0;  // 0: no deadline was set
+    bool overrun = false;    // the run (or a node start) passed the deadline
+    bool stopped = false;    // ... and the run stopped before node `first_late_node`
+    // The first node that started (or, stopped, would have started) after the deadline; the
+    // deadline passed during the node before it. The node count when only the end was late.
+    size_t first_late_node = 0;
+    double over_ms = 0;  // run time - deadline, when overrun
+  };
+  const DeadlineReport& last_deadline() const { return deadline_report_; }
+
   // Wall time of the last run and, with profiling on, of each node (ms, in plan order).
   double last_run_ms() const { return last_run_ms_; }
   const std::vector<double>& node_ms() const { return node_ms_; }
@@ -128,6 +144,9 @@ class Session {
   int threads_ = 1;
   bool profiling_ = false;
   double last_run_ms_ = 0;
+  double deadline_ms_ = 0;
+  bool stop_at_deadline_ = false;
+  DeadlineReport deadline_report_;
 };
 
 // FNV-1a 64-bit digest of bytes, for golden-output hashes.

@@ -38,6 +38,12 @@ uint32_t generation_of(uint64_t t) { return static_cast<uint32_t>(t >> (kNextBit
 uint32_t total_of(uint64_t t) { return static_cast<uint32_t>((t >> kNextBits) & kFieldMask); }
 uint32_t next_of(uint64_t t) { return static_cast<uint32_t>(t & kFieldMask); }
 
+void min_store(std::atomic<uint32_t>& a, uint32_t v) {
+  uint32_t cur = a.load(std::memory_order_relaxed);
+  while (v < cur && !a.compare_exchange_weak(cur, v, std::memory_order_relaxed)) {
+  }
+}
+
 inline void cpu_relax() {
 #if defined(__x86_64__)
   _mm_pause();
@@ -200,6 +206,33 @@ void WorkerPool::wait_change(std::atomic<uint32_t>& word, uint32_t seen,
   sleepers.fetch_sub(1, std::memory_order_relaxed);
 }
 
+void WorkerPool::finish_slice(uint32_t task, uint32_t nth, bool ran) {
+  if (ran && job_.task_end_ns) {
+    std::atomic<int64_t>& end = job_.task_end_ns[task];
+    const int64_t now = now_ns();
+    int64_t prev = end.load(std::memory_order_relaxed);
+    while (prev < now && !end.compare_exchange_weak(prev, now, std::memory_order_relaxed)) {
+    }
+  }
+  const uint32_t finished = done_.fetch_add(1, std::memory_order_seq_cst) + 1;
+  if (finished % nth == 0 && done_sleepers_.load(std::memory_order_seq_cst) > 0)
+    futex_wake_all(done_);
+}
+
+void WorkerPool::close_run(uint32_t generation) {
+  uint64_t t = ticket_.load(std::memory_order_acquire);
+  while (generation_of(t) == (generation & kGenerationMask) && next_of(t) < total_of(t)) {
+    const uint64_t closed = pack(generation, total_of(t), total_of(t));
+    if (ticket_.compare_exchange_weak(t, closed, std::memory_order_acq_rel,
+                                      std::memory_order_acquire)) {
+      // The unclaimed slices count as finished: nobody will run them.
+      done_.fetch_add(total_of(t) - next_of(t), std::memory_order_seq_cst);
+      if (done_sleepers_.load(std::memory_order_seq_cst) > 0) futex_wake_all(done_);
+      return;
+    }
+  }
+}
+
 void WorkerPool::take_slices(uint32_t generation) {
   const uint32_t nth = static_cast<uint32_t>(threads_);
   for (;;) {
@@ -218,17 +251,19 @@ void WorkerPool::take_slices(uint32_t generation) {
     for (uint32_t d = done_.load(std::memory_order_acquire); d < need;
          d = done_.load(std::memory_order_acquire))
       wait_change(done_, d, done_sleepers_);
-    job_.run(job_.ctx, task, ThreadSlice{part, threads_});
-    if (job_.task_end_ns) {
-      std::atomic<int64_t>& end = job_.task_end_ns[task];
-      const int64_t now = now_ns();
-      int64_t prev = end.load(std::memory_order_relaxed);
-      while (prev < now && !end.compare_exchange_weak(prev, now, std::memory_order_relaxed)) {
+    if (job_.deadline_ns != 0 && now_ns() > job_.deadline_ns) {
+      // This slice starts after the deadline: note its task; with stop, skip it and close the
+      // run so that nothing else starts (the slices already running finish).
+      min_store(late_task_, static_cast<uint32_t>(task));
+      if (job_.stop_at_deadline) {
+        min_store(stopped_at_, static_cast<uint32_t>(task));
+        close_run(generation);
+        finish_slice(static_cast<uint32_t>(task), nth, /*ran=*/false);
+        continue;
       }
     }
-    const uint32_t finished = done_.fetch_add(1, std::memory_order_seq_cst) + 1;
-    if (finished % nth == 0 && done_sleepers_.load(std::memory_order_seq_cst) > 0)
-      futex_wake_all(done_);
+    job_.run(job_.ctx, task, ThreadSlice{part, threads_});
+    finish_slice(static_cast<uint32_t>(task), nth, /*ran=*/true);
   }
 }
 
@@ -242,13 +277,16 @@ void WorkerPool::worker(int) {
   }
 }
 
-void WorkerPool::run(const PoolJob& job) {
+PoolRunResult WorkerPool::run(const PoolJob& job) {
   const uint64_t total = static_cast<uint64_t>(job.tasks) * static_cast<uint64_t>(threads_);
   if (total > kMaxSlices)
     throw Error("worker pool: " + std::to_string(job.tasks) + " tasks x " +
                 std::to_string(threads_) + " threads is more slices than a run holds (" +
                 std::to_string(kMaxSlices) + ")");
-  if (total == 0) return;
+  PoolRunResult result;
+  result.tasks_run = job.tasks;
+  result.late_task = job.tasks;
+  if (total == 0) return result;
   // Thread 0 is whichever thread calls run(): pin it and set its policy when that thread changes.
   if ((cpu0_ >= 0 || fifo_priority_ > 0) &&
       !(has_caller_ && pthread_equal(caller_, pthread_self()))) {
@@ -267,6 +305,8 @@ void WorkerPool::run(const PoolJob& job) {
   // The previous run has ended (every slice claimed and finished): nobody reads job_ now.
   job_ = job;
   done_.store(0, std::memory_order_relaxed);
+  late_task_.store(static_cast<uint32_t>(job.tasks), std::memory_order_relaxed);
+  stopped_at_.store(static_cast<uint32_t>(job.tasks), std::memory_order_relaxed);
   const uint32_t generation = generation_.load(std::memory_order_relaxed) + 1;
   ticket_.store(pack(generation, static_cast<uint32_t>(total), 0), std::memory_order_seq_cst);
   generation_.store(generation, std::memory_order_seq_cst);
@@ -275,6 +315,10 @@ void WorkerPool::run(const PoolJob& job) {
   for (uint32_t d = done_.load(std::memory_order_acquire); d < total;
        d = done_.load(std::memory_order_acquire))
     wait_change(done_, d, done_sleepers_);
+  result.tasks_run = stopped_at_.load(std::memory_order_relaxed);
+  result.stopped = result.tasks_run < job.tasks;
+  result.late_task = late_task_.load(std::memory_order_relaxed);
+  return result;
 }
 
 }  // namespace dvr

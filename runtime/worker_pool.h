@@ -44,6 +44,20 @@ struct PoolJob {
   // Optional (`tasks` entries): task_end_ns[i] = steady-clock time (ns, now_ns()) when the last
   // slice of task i finished.
   std::atomic<int64_t>* task_end_ns = nullptr;
+  // Optional deadline (now_ns() clock; 0: none), checked whenever a slice is about to start. The
+  // task of a slice that starts after it is noted in PoolRunResult::late_task; with
+  // stop_at_deadline, no slice starts after it (the slices already running finish) and the run
+  // returns early.
+  int64_t deadline_ns = 0;
+  bool stop_at_deadline = false;
+};
+
+struct PoolRunResult {
+  size_t tasks_run = 0;  // tasks 0 .. tasks_run-1 ran in full (all of them unless stopped)
+  bool stopped = false;  // the deadline stopped the run: task tasks_run ran in part or not at all
+  // The first task with a slice that started after the deadline (tasks when none did): the
+  // deadline passed while the task before it was running.
+  size_t late_task = 0;
 };
 
 class WorkerPool {
@@ -56,9 +70,10 @@ class WorkerPool {
   WorkerPool(const WorkerPool&) = delete;
   WorkerPool& operator=(const WorkerPool&) = delete;
 
-  // Runs `job` on the pool; the calling thread takes part. Returns when every slice has finished.
-  // No heap allocation. Not reentrant: one run at a time per pool.
-  void run(const PoolJob& job);
+  // Runs `job` on the pool; the calling thread takes part. Returns when every slice has finished
+  // (or, stopped at the deadline, every slice that started). No heap allocation. Not reentrant:
+  // one run at a time per pool.
+  PoolRunResult run(const PoolJob& job);
 
   int threads() const { return threads_; }
 
@@ -68,6 +83,8 @@ class WorkerPool {
  private:
   void worker(int index);
   void take_slices(uint32_t generation);
+  void finish_slice(uint32_t task, uint32_t nth, bool ran);
+  void close_run(uint32_t generation);
   // Waits until `word` differs from `seen` (spin, then futex).
   void wait_change(std::atomic<uint32_t>& word, uint32_t seen,
                    std::atomic<uint32_t>& sleepers) const;
@@ -88,6 +105,8 @@ class WorkerPool {
   alignas(64) std::atomic<uint64_t> ticket_{0};
   alignas(64) std::atomic<uint32_t> generation_{0};  // futex word of idle workers
   std::atomic<uint32_t> idle_sleepers_{0};
+  std::atomic<uint32_t> late_task_{0};   // the first task that started after the deadline
+  std::atomic<uint32_t> stopped_at_{0};  // the first task not run when stopped, else total tasks
   alignas(64) std::atomic<uint32_t> done_{0};  // finished slices of the current run (futex word)
   std::atomic<uint32_t> done_sleepers_{0};
   std::atomic<bool> stop_{false};

@@ -46,6 +46,8 @@ const char* kUsage =
     "      [--vla-threads N]             async: threads of the VLA pass (default half of --threads)\n"
     "      [--staleness MS]              async: ignore VLA results older than MS (default 2000)\n"
     "      [--cycle-ms MS]               async: pace the --repeat cycles MS apart (default 100)\n"
+    "      [--deadline-ms MS]            a per-cycle deadline: overruns are reported (stage, node, ms)\n"
+    "      [--stop-at-deadline]          stop a cycle at its deadline: it fails (exit 3), no plan\n"
     "  gen --config NAME --out FILE      write a synthetic model file (--seed N; --list shows configs)\n"
     "  cpu                               CPU features and the ISA levels this machine can run\n"
     "  --version                         the tool's version and the model format it reads\n"
@@ -203,6 +205,10 @@ LatencySamples timed_runs(const Session& s, int repeat, bool warm_up, const std:
     cycle(r);
     if (r == 0 && !warm_up) out.first_cycle_ms = s.last_run_ms();
     out.add(s.last_run_ms(), stage_times(s, s.node_ms()));
+    const Session::DeadlineReport& d = s.last_deadline();
+    out.deadline_ms = d.deadline_ms;
+    out.deadline_overruns += d.overrun ? 1 : 0;
+    out.deadline_stops += d.stopped ? 1 : 0;
     for (size_t i = 0; i < per_node.size(); ++i) per_node[i].push_back(s.node_ms()[i]);
   }
   if (node_median_ms) {
@@ -223,6 +229,9 @@ void print_latency(const LatencySamples& l, const char* what) {
   std::printf("  %-14s %9s %9s %9s %9s %9s %9s\n", "", "min", "median", "p90", "p99", "p99.9", "max");
   print_distribution_row("cycle", c);
   for (size_t k = 0; k < l.stages.size(); ++k) print_distribution_row(l.stages[k].c_str(), l.stage(k));
+  if (l.deadline_ms > 0)
+    std::printf("  deadline %.3f ms: %" PRId64 " of %" PRId64 " timed cycles passed it (%" PRId64 " stopped)\n",
+                l.deadline_ms, l.deadline_overruns, c.samples, l.deadline_stops);
   if (l.first_cycle_ms >= 0)
     std::printf("  first cycle after compile %.3f ms (%.2f x the median)\n", l.first_cycle_ms,
                 c.median > 0 ? l.first_cycle_ms / c.median : 0.0);
@@ -344,7 +353,10 @@ int run_scene(const Args& a, SessionOptions so, int repeat) {
     std::printf("\nchosen    the VLA trajectory, score %.6f\n", r.chosen_score);
   else
     std::printf("\nchosen    #%d from %s, score %.6f\n", r.chosen_index, r.source.c_str(), r.chosen_score);
-  if (r.status != CycleStatus::invalid_input) {
+  if (r.deadline_overrun)
+    std::printf("deadline  passed in stage %s (node %s), %.3f ms over\n", r.overrun_stage.c_str(),
+                r.overrun_node.c_str(), r.overrun_ms);
+  if (r.status != CycleStatus::invalid_input && r.status != CycleStatus::deadline_exceeded) {
     std::printf("arbiter   %s\n", r.arbiter_reason.c_str());
     print_vla_line(r);
   }

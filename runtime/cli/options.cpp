@@ -43,10 +43,11 @@ Args parse_command(const std::string& cmd, const std::vector<std::string>& rest)
   if (cmd == "run") {
     std::set<std::string> options = kPlanOptions;
     options.insert({"model", "repeat", "json", "scene", "viz", "vla", "vla-every", "vla-threads",
-                    "staleness", "cycle-ms", "samples"});
+                    "staleness", "cycle-ms", "samples", "deadline-ms"});
     std::set<std::string> flags = kPlanFlags;
     flags.erase("json");  // run --json takes a file
     flags.insert("scene-mask");
+    flags.insert("stop-at-deadline");
     return Args(rest, flags, options);
   }
   if (cmd == "gen") return Args(rest, {"list"}, {"config", "out", "seed"});
@@ -140,6 +141,10 @@ PlannerOptions planner_options(const Args& a, const SessionOptions& so) {
                        " threads" + (so.threads > 0 ? " of --threads" : so.cpus.empty() ? " (the usable cores)" : " (one per CPU of --cpus)")};
   }
   po.staleness_ms = option_ms(a, "staleness", po.staleness_ms);
+  po.deadline_ms = option_ms(a, "deadline-ms", 0);
+  if (a.has("deadline-ms") && !(po.deadline_ms > 0)) throw UsageError{"--deadline-ms must be more than 0"};
+  po.stop_at_deadline = a.has("stop-at-deadline");
+  if (po.stop_at_deadline && !a.has("deadline-ms")) throw UsageError{"--stop-at-deadline needs --deadline-ms"};
   option_ms(a, "cycle-ms", 100);
   const bool async_only = a.has("vla-every") || a.has("vla-threads") || a.has("staleness") || a.has("cycle-ms");
   if (async_only && po.vla != VlaRate::asynchronous)

@@ -124,13 +124,32 @@ check(resident.get("chosen") == off.get("chosen"), "residency options: the same 
 p = run("--repeat", "1", "--cpus", "1023", expect=1)
 check("CPU 1023 is not one this process may run on" in p.stderr, f"--cpus 1023: {p.stderr.strip()[:200]}")
 
+# Deadlines: a 1 us deadline is passed in the first stage. Reported, the cycle still plans; with
+# --stop-at-deadline the cycle fails with its status and no plan (exit 3).
+p_dl, late = run_json("late", "--vla", "off", "--repeat", "3", "--deadline-ms", "0.001")
+dl = late.get("deadline", {})
+check(dl.get("overrun") is True and dl.get("stage") and dl.get("over_ms", 0) > 0,
+      f"deadline: overrun reported with stage and time: {dl}")
+check(late.get("chosen") == off.get("chosen"), "deadline without stop: the same plan")
+check(late.get("latency_ms", {}).get("deadline", {}).get("overruns") == 3, "deadline: 3 of 3 late")
+check("deadline  passed in stage" in p_dl.stdout, "deadline: text line")
+out_stop = os.path.join(WORK, "stopped.json")
+p_st = run("--json", out_stop, "--vla", "off", "--repeat", "1", "--deadline-ms", "0.001",
+           "--stop-at-deadline", expect=3)
+st = json.load(open(out_stop)) if os.path.exists(out_stop) else {}
+check(st.get("status", {}).get("code") == "deadline_exceeded" and st.get("chosen") is None,
+      f"stop at deadline: failed status, no plan: {st.get('status')}")
+check("deadline" in st.get("status", {}).get("reason", ""), "stop at deadline: the reason says so")
+
 # Bad options: usage errors (exit 2) naming the option.
 for args, needle in [(["--vla", "sometimes"], "--vla must be"),
                      (["--vla-every", "3"], "need --vla async"),
                      (["--vla", "async", "--staleness", "-1"], "--staleness"),
                      (["--vla", "async", "--vla-threads", "0"], "--vla-threads"),
                      (["--cpus", "1,1"], "listed twice"), (["--cpus", "0-x"], "--cpus"),
-                     (["--spin-us", "-1"], "--spin-us"), (["--priority", "0"], "--priority")]:
+                     (["--spin-us", "-1"], "--spin-us"), (["--priority", "0"], "--priority"),
+                     (["--stop-at-deadline"], "needs --deadline-ms"),
+                     (["--deadline-ms", "0"], "--deadline-ms")]:
     p = run(*args, expect=2)
     check(needle in p.stderr, f"{args}: message mentions {needle!r}: {p.stderr.strip()[:200]}")
 

@@ -146,6 +146,39 @@ TEST(Session, RefusedMemoryLockNamesTheLimit) {
 }
 #endif
 
+TEST(Session, DeadlineReportsTheOverrunAndCanStopTheCycle) {
+  auto s = Session::load(temp_model("mlp-scorer"));
+  for (int threads : {1, 2}) {
+    SessionOptions o;
+    o.threads = threads;
+    s->compile(o);
+    const std::vector<float> want = run_outputs(*s);
+    EXPECT_FALSE(s->last_deadline().overrun);
+    const size_t nodes = s->plan().nodes().size();
+    ASSERT_GE(nodes, 3u);
+    // 1 us: passed before the second node starts. Without stop the run completes, same bytes.
+    s->set_deadline(0.001, false);
+    EXPECT_EQ(run_outputs(*s), want);
+    Session::DeadlineReport d = s->last_deadline();
+    EXPECT_TRUE(d.overrun);
+    EXPECT_FALSE(d.stopped);
+    EXPECT_LT(d.first_late_node, nodes);
+    EXPECT_GT(d.over_ms, 0.0);
+    // With stop: no node starts after the deadline.
+    s->set_deadline(0.001, true);
+    s->run();
+    d = s->last_deadline();
+    EXPECT_TRUE(d.overrun && d.stopped) << threads << " threads";
+    EXPECT_LT(d.first_late_node, nodes);
+    // A generous deadline is not reported.
+    s->set_deadline(60000, true);
+    EXPECT_EQ(run_outputs(*s), want);
+    EXPECT_FALSE(s->last_deadline().overrun);
+    s->set_deadline(0, false);
+  }
+  EXPECT_THROW(s->set_deadline(-1, false), Error);
+}
+
 TEST(Session, BudgetTooSmallFailsSayingHowMuchIsNeeded) {
   auto s = Session::load(temp_model("mlp-tiny"));
   SessionOptions o;

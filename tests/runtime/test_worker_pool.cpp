@@ -24,8 +24,9 @@ struct Recorder {
   std::atomic<int> order_violations{0};
   std::atomic<int> wrong_nth{0};
   int sleep_task = -1, sleep_slice = -1;  // this slice sleeps, as a descheduled thread would
-  std::thread::id caller;                 // the thread calling run()
-  std::atomic<int> by_workers{0};         // slices run by a thread other than the caller
+  int sleep_ms = 20;
+  std::thread::id caller;          // the thread calling run()
+  std::atomic<int> by_workers{0};  // slices run by a thread other than the caller
 
   Recorder(size_t t, int n) : nth(n), tasks(t), hits(t * static_cast<size_t>(n)), finished(t) {}
 
@@ -37,7 +38,7 @@ struct Recorder {
     }
     if (task > 0 && r.finished[task - 1].load() != r.nth) r.order_violations.fetch_add(1);
     if (static_cast<int>(task) == r.sleep_task && ts.ith == r.sleep_slice)
-      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+      std::this_thread::sleep_for(std::chrono::milliseconds(r.sleep_ms));
     // A little work, so that the workers wake up in time to take slices.
     const auto until = std::chrono::steady_clock::now() + std::chrono::microseconds(2);
     while (std::chrono::steady_clock::now() < until) {
@@ -129,6 +130,57 @@ TEST(WorkerPool, TaskEndTimesAreOrderedAndInsideTheRun) {
     prev = ends[i].load();
   }
   EXPECT_LE(prev, t1);
+}
+
+TEST(WorkerPool, DeadlineIsReportedAndCanStopTheRun) {
+  for (int threads : {1, 2, 3}) {
+    for (bool stop : {false, true}) {
+      WorkerPoolOptions o;
+      o.threads = threads;
+      WorkerPool pool(o);
+      Recorder rec(6, threads);
+      rec.sleep_task = 2;  // slice 0 of task 2 sleeps 150 ms; the deadline is at 50 ms
+      rec.sleep_slice = 0;
+      rec.sleep_ms = 150;
+      rec.caller = std::this_thread::get_id();
+      PoolJob job;
+      job.run = Recorder::run;
+      job.ctx = &rec;
+      job.tasks = rec.tasks;
+      job.deadline_ns = WorkerPool::now_ns() + 50'000'000;
+      job.stop_at_deadline = stop;
+      const PoolRunResult r = pool.run(job);
+      const std::string what = std::to_string(threads) + " threads, stop " + std::to_string(stop);
+      EXPECT_EQ(r.late_task, 3u) << what;  // task 3 cannot start before task 2's long slice ends
+      EXPECT_EQ(rec.order_violations.load(), 0) << what;
+      if (!stop) {
+        EXPECT_FALSE(r.stopped) << what;
+        EXPECT_EQ(r.tasks_run, 6u) << what;
+        expect_each_slice_once(rec, what);
+      } else {
+        EXPECT_TRUE(r.stopped) << what;
+        EXPECT_EQ(r.tasks_run, 3u) << what;
+        for (size_t task = 0; task < rec.tasks; ++task)
+          EXPECT_EQ(rec.finished[task].load(), task < 3 ? threads : 0) << what << ": task " << task;
+      }
+    }
+  }
+  // A deadline that is not reached changes nothing.
+  WorkerPoolOptions o;
+  o.threads = 2;
+  WorkerPool pool(o);
+  Recorder rec(6, 2);
+  PoolJob job;
+  job.run = Recorder::run;
+  job.ctx = &rec;
+  job.tasks = rec.tasks;
+  job.deadline_ns = WorkerPool::now_ns() + 60'000'000'000;
+  job.stop_at_deadline = true;
+  const PoolRunResult r = pool.run(job);
+  EXPECT_FALSE(r.stopped);
+  EXPECT_EQ(r.tasks_run, 6u);
+  EXPECT_EQ(r.late_task, 6u);
+  expect_each_slice_once(rec, "deadline not reached");
 }
 
 TEST(WorkerPool, ZeroTasksAndRepeatedConstruction) {
