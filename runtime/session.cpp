@@ -1,5 +1,6 @@
 #include "runtime/session.h"
 
+#include <omp.h>
 #include <sys/mman.h>
 #include <unistd.h>
 
@@ -80,6 +81,10 @@ void Session::compile(const SessionOptions& options) {
   const KernelTable& kernels = kernel_table(level, options.profile);  // throws if unsupported
   const int threads = default_threads(options);
   if (threads > 1024) throw Error("session: " + std::to_string(threads) + " threads is too many");
+  if (options.engine == Engine::openmp && (!options.cpus.empty() || options.fifo_priority > 0))
+    throw Error("session: the openmp engine takes neither a CPU list nor a priority");
+  if (options.engine == Engine::openmp && deadline_ms_ > 0)
+    throw Error("session: the openmp engine does not check deadlines");
   if (options.spin_us < 0 || options.spin_us > 1000000)
     throw Error("session: the spin budget must be 0 to 1000000 us, got " + std::to_string(options.spin_us));
 
@@ -154,7 +159,8 @@ void Session::compile(const SessionOptions& options) {
   wo.cpus = options.cpus;
   wo.fifo_priority = options.fifo_priority;
   std::unique_ptr<WorkerPool> pool;
-  if (threads > 1 || !options.cpus.empty() || options.fifo_priority > 0) pool = std::make_unique<WorkerPool>(wo);
+  if (options.engine == Engine::pool && (threads > 1 || !options.cpus.empty() || options.fifo_priority > 0))
+    pool = std::make_unique<WorkerPool>(wo);
   pool_.reset();  // the old workers stop before the steps they ran are replaced
   pool_ = std::move(pool);
   node_end_ns_.reset(new std::atomic<int64_t>[steps.size() + 1]);
@@ -169,6 +175,7 @@ void Session::compile(const SessionOptions& options) {
   node_ms_.assign(steps_.size(), 0.0);
   threads_ = threads;
   profiling_ = options.profiling;
+  openmp_engine_ = options.engine == Engine::openmp;
   if (options.warm_up && !steps_.empty()) {
     // One cycle on the zeroed inputs brings the code, the weights and the arena into the caches
     // and the TLBs; zeroing the arena again leaves the session as compile found it.
@@ -256,6 +263,7 @@ void run_step(void* steps, size_t i, ThreadSlice ts) { static_cast<Step* const*>
 
 void Session::set_deadline(double ms, bool stop) {
   if (!(ms >= 0 && ms <= 1e9)) throw Error("session: the deadline must be 0 to 1e9 ms");
+  if (ms > 0 && openmp_engine_) throw Error("session: the openmp engine does not check deadlines");
   deadline_ms_ = ms;
   stop_at_deadline_ = stop && ms > 0;
 }
@@ -267,7 +275,7 @@ void Session::run() {
   const int64_t t0 = WorkerPool::now_ns();
   const int64_t deadline = deadline_ms_ > 0 ? t0 + static_cast<int64_t>(deadline_ms_ * 1e6) : 0;
   size_t ran = n, late = n;
-  if (threads_ == 1) {
+  if (threads_ == 1 && !pool_) {  // a one-thread pool exists only to pin or prioritise the caller
     for (size_t i = 0; i < n; ++i) {
       if (deadline != 0 && late == n && WorkerPool::now_ns() > deadline) {
         late = i;
@@ -279,6 +287,18 @@ void Session::run() {
       steps[i]->run({0, 1});
       if (profiling_) node_end_ns_[i].store(WorkerPool::now_ns(), std::memory_order_relaxed);
     }
+  } else if (openmp_engine_) {
+    // The former engine, kept to compare against under co-tenant loads: one OpenMP region, a
+    // barrier after every node, thread t always computing slice t. No deadline checks.
+    auto steps_of_thread = [&](ThreadSlice ts) {
+      for (size_t i = 0; i < n; ++i) {
+        steps[i]->run(ts);
+#pragma omp barrier
+        if (profiling_ && ts.ith == 0) node_end_ns_[i].store(WorkerPool::now_ns(), std::memory_order_relaxed);
+      }
+    };
+#pragma omp parallel num_threads(threads_)
+    steps_of_thread({omp_get_thread_num(), omp_get_num_threads()});
   } else {
     PoolJob job;
     job.run = run_step;

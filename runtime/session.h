@@ -20,6 +20,8 @@ namespace dvr {
 
 class WorkerPool;
 
+enum class Engine : uint8_t { pool, openmp };
+
 // Unmaps a session's arena (an anonymous mapping of `bytes`).
 struct ArenaUnmap {
   size_t bytes;
@@ -36,6 +38,10 @@ struct SessionOptions {
   int spin_us = 50;
   std::vector<int> cpus;
   int fifo_priority = 0;
+  // pool: the session's worker pool (runtime/worker_pool.h). openmp: the former engine, one
+  // OpenMP parallel region with a barrier after every node and a fixed slice per thread, kept to
+  // compare against (bench/cotenant.sh); the same bytes, no deadlines, no pinning.
+  Engine engine = Engine::pool;
   // Memory residency. prefault: read every page of the mapped weights at compile, so that no run
   // page-faults on them. lock_memory: mlock the weights, the constants and the arena (compile
   // throws, naming RLIMIT_MEMLOCK, when the kernel refuses). huge_pages: back an arena of 2 MiB or
@@ -146,6 +152,7 @@ class Session {
   double last_run_ms_ = 0;
   double deadline_ms_ = 0;
   bool stop_at_deadline_ = false;
+  bool openmp_engine_ = false;
   DeadlineReport deadline_report_;
 };
 

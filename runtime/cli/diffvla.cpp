@@ -59,6 +59,7 @@ const char* kUsage =
     "  --cpus LIST          pin thread t to the t-th CPU of LIST (e.g. 0-3,6; thread 0: the caller)\n"
     "  --spin-us N          how long a waiting thread spins before it sleeps (default 50)\n"
     "  --priority N         run the threads SCHED_FIFO at priority N (1-99; needs CAP_SYS_NICE)\n"
+    "  --engine E           pool (default) or openmp (the former engine: a barrier per node)\n"
     "  --lock-memory        mlock the weights, constants and arena (needs RLIMIT_MEMLOCK or CAP_IPC_LOCK)\n"
     "  --no-prefault        do not read every page of the weights at compile\n"
     "  --no-huge-pages      do not ask for transparent huge pages for the arena\n"

@@ -16,7 +16,8 @@ namespace {
 
 const std::set<std::string> kPlanFlags = {"include-weights", "profiling", "json", "no-verify",
                                           "lock-memory", "no-prefault", "no-huge-pages", "no-warm-up"};
-const std::set<std::string> kPlanOptions = {"budget", "threads", "profile", "level", "cpus", "spin-us", "priority"};
+const std::set<std::string> kPlanOptions = {"budget", "threads", "profile", "level", "cpus", "spin-us", "priority",
+                                            "engine"};
 
 // A decimal number (digits, optionally a point and more digits) then an optional unit: B, K/KB/KiB,
 // M/MB/MiB, G/GB/GiB (all binary). Refuses signs, hex, exponents and spaces.
@@ -95,6 +96,17 @@ SessionOptions session_options(const Args& a) {
     } catch (const Error& e) {
       throw UsageError{std::string("--cpus: ") + e.what()};
     }
+  }
+  if (a.has("engine")) {
+    const std::string e = a.get("engine");
+    if (e == "pool")
+      o.engine = Engine::pool;
+    else if (e == "openmp")
+      o.engine = Engine::openmp;
+    else
+      throw UsageError{"--engine must be pool or openmp, got '" + e + "'"};
+    if (o.engine == Engine::openmp && (a.has("cpus") || a.has("priority") || a.has("spin-us")))
+      throw UsageError{"--engine openmp takes no --cpus, --priority or --spin-us"};
   }
   o.spin_us = a.get_int("spin-us", o.spin_us);
   if (o.spin_us < 0 || o.spin_us > 1000000) throw UsageError{"--spin-us must be 0 to 1000000"};

@@ -121,6 +121,9 @@ check(pinned.get("provenance", {}).get("threads") == 2, "pinned: 2 threads repor
 p_res, resident = run_json("resident", "--vla", "off", "--repeat", "2", "--no-warm-up", "--no-prefault",
                            "--no-huge-pages", *(["--lock-memory"] if os.geteuid() == 0 else []))
 check(resident.get("chosen") == off.get("chosen"), "residency options: the same plan")
+p_omp, omp = run_json("openmp", "--vla", "off", "--repeat", "2", "--engine", "openmp")
+check(omp.get("chosen") == off.get("chosen") and omp.get("topk") == off.get("topk"),
+      "--engine openmp: the same plan as the worker pool")
 p = run("--repeat", "1", "--cpus", "1023", expect=1)
 check("CPU 1023 is not one this process may run on" in p.stderr, f"--cpus 1023: {p.stderr.strip()[:200]}")
 
@@ -149,7 +152,9 @@ for args, needle in [(["--vla", "sometimes"], "--vla must be"),
                      (["--cpus", "1,1"], "listed twice"), (["--cpus", "0-x"], "--cpus"),
                      (["--spin-us", "-1"], "--spin-us"), (["--priority", "0"], "--priority"),
                      (["--stop-at-deadline"], "needs --deadline-ms"),
-                     (["--deadline-ms", "0"], "--deadline-ms")]:
+                     (["--deadline-ms", "0"], "--deadline-ms"),
+                     (["--engine", "tbb"], "--engine"),
+                     (["--engine", "openmp", "--cpus", "0"], "--engine openmp")]:
     p = run(*args, expect=2)
     check(needle in p.stderr, f"{args}: message mentions {needle!r}: {p.stderr.strip()[:200]}")
 
