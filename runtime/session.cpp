@@ -111,7 +111,15 @@ void Session::compile(const SessionOptions& options) {
   if (arena_bytes) std::memset(arena.get(), 0, arena_bytes);
   char* base = static_cast<char*>(arena.get());
   if (options.prefault) model_->prefault();
-  std::vector<std::pair<void*, size_t>> locked;
+  // The constants' pages locked for the new plan, unlocked again if compile fails below.
+  struct LockedRanges {
+    std::vector<std::pair<void*, size_t>> ranges;
+    bool keep = false;
+    ~LockedRanges() {
+      if (!keep)
+        for (const auto& r : ranges) munlock(r.first, r.second);
+    }
+  } locked;
   if (options.lock_memory) {
     model_->lock();
     if (arena_bytes && mlock(arena.get(), arena_bytes) != 0)
@@ -121,12 +129,9 @@ void Session::compile(const SessionOptions& options) {
       if (t.role != TensorRole::constant || t.nbytes == 0 || t.data == nullptr) continue;
       const uintptr_t lo = reinterpret_cast<uintptr_t>(t.data) / page * page;
       const uintptr_t hi = (reinterpret_cast<uintptr_t>(t.data) + t.nbytes + page - 1) / page * page;
-      if (mlock(reinterpret_cast<void*>(lo), hi - lo) != 0) {
-        const int err = errno;
-        for (const auto& r : locked) munlock(r.first, r.second);
-        throw Error("session: the constant '" + t.name + "': " + memory_lock_refusal(hi - lo, err));
-      }
-      locked.emplace_back(reinterpret_cast<void*>(lo), hi - lo);
+      if (mlock(reinterpret_cast<void*>(lo), hi - lo) != 0)
+        throw Error("session: the constant '" + t.name + "': " + memory_lock_refusal(hi - lo, errno));
+      locked.ranges.emplace_back(reinterpret_cast<void*>(lo), hi - lo);
     }
   }
 
@@ -165,8 +170,12 @@ void Session::compile(const SessionOptions& options) {
   pool_ = std::move(pool);
   node_end_ns_.reset(new std::atomic<int64_t>[steps.size() + 1]);
 
-  unlock_constants();  // of the plan being replaced
-  locked_constants_ = std::move(locked);
+  // Locks do not nest: unlocking the replaced plan's pages may unlock pages the new constants
+  // share with them, so the new ranges are locked again after (they were locked once already).
+  unlock_constants();
+  for (const auto& r : locked.ranges) mlock(r.first, r.second);
+  locked_constants_ = std::move(locked.ranges);
+  locked.keep = true;
   plan_ = std::move(plan);
   arena_ = std::move(arena);
   steps_ = std::move(steps);
