@@ -139,7 +139,19 @@ void lock_under_a_small_limit(const std::string& model) {
   std::_Exit(6);  // locked the file and an arena of megabytes under a 64 KiB limit
 }
 
+#if defined(__SANITIZE_ADDRESS__)
+#define DVR_TEST_UNDER_ASAN 1
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer)
+#define DVR_TEST_UNDER_ASAN 1
+#endif
+#endif
+
 TEST(Session, RefusedMemoryLockNamesTheLimit) {
+#if defined(DVR_TEST_UNDER_ASAN)
+  // AddressSanitizer replaces mlock with a call that locks nothing and succeeds.
+  GTEST_SKIP() << "mlock is a no-op under AddressSanitizer";
+#endif
   const std::string model = temp_model("mlp-scorer");
   // In a child process: the capability and the limit change for it alone.
   EXPECT_EXIT(lock_under_a_small_limit(model), ::testing::ExitedWithCode(0), "RLIMIT_MEMLOCK");
