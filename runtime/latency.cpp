@@ -1,7 +1,5 @@
 #include "runtime/latency.h"
 
-#include <sched.h>
-
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -11,6 +9,7 @@
 #include "kernels/core/error.h"
 #include "runtime/build_info.h"
 #include "runtime/session.h"
+#include "runtime/worker_pool.h"
 
 namespace dvr {
 
@@ -133,19 +132,8 @@ std::string cpu_model_name() {
 
 // The CPUs this process may run on, as a list such as "0-3,6".
 std::string affinity_list() {
-  cpu_set_t set;
-  CPU_ZERO(&set);
-  if (sched_getaffinity(0, sizeof set, &set) != 0) return "unknown";
-  std::string out;
-  for (int c = 0; c < CPU_SETSIZE; ++c) {
-    if (!CPU_ISSET(c, &set)) continue;
-    int e = c;
-    while (e + 1 < CPU_SETSIZE && CPU_ISSET(e + 1, &set)) ++e;
-    if (!out.empty()) out += ",";
-    out += e == c ? std::to_string(c) : std::to_string(c) + "-" + std::to_string(e);
-    c = e;
-  }
-  return out;
+  const std::vector<int> cpus = usable_cpus();
+  return cpus.empty() ? "unknown" : format_cpu_list(cpus);
 }
 
 // "provenance": what ran, where and how, so that two runs can be told apart.

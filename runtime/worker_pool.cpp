@@ -65,12 +65,6 @@ void futex_wake_all(std::atomic<uint32_t>& w) {
   syscall(SYS_futex, futex_word(w), FUTEX_WAKE_PRIVATE, INT_MAX, nullptr, nullptr, 0);
 }
 
-std::string cpu_list_text(const std::vector<int>& cpus) {
-  std::string s;
-  for (int c : cpus) s += (s.empty() ? "" : ",") + std::to_string(c);
-  return s;
-}
-
 // Pins the calling thread to `cpu` (0, or the error number).
 int pin_current_thread(int cpu) {
   cpu_set_t set;
@@ -101,6 +95,19 @@ std::vector<int> usable_cpus() {
   if (sched_getaffinity(0, sizeof set, &set) != 0) return out;
   for (int c = 0; c < CPU_SETSIZE; ++c)
     if (CPU_ISSET(c, &set)) out.push_back(c);
+  return out;
+}
+
+std::string format_cpu_list(const std::vector<int>& cpus) {
+  std::string out;
+  for (size_t i = 0; i < cpus.size(); ++i) {
+    size_t e = i;  // a run of consecutive ascending CPUs is written as a range
+    while (e + 1 < cpus.size() && cpus[e + 1] == cpus[e] + 1) ++e;
+    if (!out.empty()) out += ",";
+    out += std::to_string(cpus[i]);
+    if (e > i) out += "-" + std::to_string(cpus[e]);
+    i = e;
+  }
   return out;
 }
 
@@ -152,7 +159,7 @@ WorkerPool::WorkerPool(const WorkerPoolOptions& o)
     for (int c : o.cpus)
       if (std::find(allowed.begin(), allowed.end(), c) == allowed.end())
         throw Error("CPU " + std::to_string(c) + " is not one this process may run on (" +
-                    cpu_list_text(allowed) + ")");
+                    format_cpu_list(allowed) + ")");
     cpu0_ = o.cpus[0];
   }
   if (fifo_priority_ > 0) {

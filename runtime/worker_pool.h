@@ -115,6 +115,10 @@ class WorkerPool {
 // The CPUs this process may run on (its affinity mask), ascending.
 std::vector<int> usable_cpus();
 
+// Writes a CPU list as parse_cpu_list reads it, consecutive CPUs as a range: {0,1,2,3,6} ->
+// "0-3,6".
+std::string format_cpu_list(const std::vector<int>& cpus);
+
 // Parses a CPU list such as "0-3,6" (ascending or not, no duplicates). Throws dvr::Error naming
 // the problem.
 std::vector<int> parse_cpu_list(const std::string& text);

@@ -1,7 +1,6 @@
 #include "runtime/cli/options.h"
 
-#include <sched.h>
-
+#include <algorithm>
 #include <cctype>
 #include <cmath>
 
@@ -56,13 +55,7 @@ Args parse_command(const std::string& cmd, const std::vector<std::string>& rest)
   throw UsageError{"unknown command '" + cmd + "'"};
 }
 
-int usable_cores() {
-  cpu_set_t set;
-  CPU_ZERO(&set);
-  if (sched_getaffinity(0, sizeof set, &set) != 0) return 1;
-  const int n = CPU_COUNT(&set);
-  return n > 0 ? n : 1;
-}
+int usable_cores() { return std::max<int>(1, static_cast<int>(usable_cpus().size())); }
 
 SessionOptions session_options(const Args& a) {
   SessionOptions o;

@@ -245,6 +245,11 @@ TEST(WorkerPool, ParsesCpuLists) {
   EXPECT_EQ(parse_cpu_list("0-3,6"), (std::vector<int>{0, 1, 2, 3, 6}));
   EXPECT_EQ(parse_cpu_list("5,1"), (std::vector<int>{5, 1}));
   EXPECT_EQ(parse_cpu_list("7"), (std::vector<int>{7}));
+  EXPECT_EQ(format_cpu_list({0, 1, 2, 3, 6}), "0-3,6");
+  EXPECT_EQ(format_cpu_list({5, 1}), "5,1");
+  EXPECT_EQ(format_cpu_list({}), "");
+  EXPECT_EQ(parse_cpu_list(format_cpu_list({2, 3, 9, 10, 11, 0})),
+            (std::vector<int>{2, 3, 9, 10, 11, 0}));
   for (const char* bad : {"", ",", "a", "1,,2", "3-1", "1,1", "0-2,2", "-1", "99999", "1-"})
     EXPECT_THROW(parse_cpu_list(bad), Error) << bad;
 }
