@@ -137,7 +137,7 @@ void BM_resize_normalize(benchmark::State& state, const KernelVariant* v) {
   for (size_t i = 0; i < image.size(); ++i) image[i] = static_cast<uint8_t>(i * 131 + (i >> 10));
   const float mean[3] = {123.675f, 116.28f, 103.53f}, stddev[3] = {58.395f, 57.12f, 57.375f};
   std::vector<float> out(static_cast<size_t>(a.out_h) * a.out_w * 3);
-  std::vector<float> scratch(resize_normalize_scratch_bytes(a.out_w, 1) / sizeof(float));
+  std::vector<float> scratch(resize_normalize_scratch_bytes(a.in_w, a.out_w, 1) / sizeof(float));
   a.image = image.data();
   a.mean = mean;
   a.stddev = stddev;

@@ -13,6 +13,7 @@
 #include "kernels/patch/patch_embed_f32.h"
 #include "kernels/qgemm/qgemm.h"
 #include "kernels/broadcast/broadcast.h"
+#include "kernels/image/pixel_format.h"
 #include "kernels/image/resize_normalize.h"
 #include "kernels/layout/layout.h"
 #include "kernels/planning/planning.h"
@@ -49,6 +50,7 @@
   X(gemm_f32, GemmF32Fn) \
   X(conv2d_f32, Conv2dF32Fn) \
   X(resize_normalize, ResizeNormalizeFn) \
+  X(image_to_rgb, ImageToRgbFn) \
   X(max_pool2d, MaxPool2dFn) \
   X(global_avg_pool, GlobalAvgPoolFn) \
   X(add_rows, AddRowsFn) \
@@ -147,6 +149,9 @@
   V(resize_normalize, scalar, exact, resize_normalize_scalar) \
   DVR_ON_X86(V(resize_normalize, avx2, exact, resize_normalize_avx2)) \
   DVR_ON_ARM(V(resize_normalize, neon, exact, resize_normalize_neon)) \
+  V(image_to_rgb, scalar, exact, image_to_rgb_scalar) \
+  DVR_ON_X86(V(image_to_rgb, avx2, exact, image_to_rgb_avx2)) \
+  DVR_ON_ARM(V(image_to_rgb, neon, exact, image_to_rgb_neon)) \
   V(max_pool2d, scalar, exact, max_pool2d_scalar) \
   DVR_ON_X86(V(max_pool2d, avx2, exact, max_pool2d_avx2)) \
   DVR_ON_ARM(V(max_pool2d, neon, exact, max_pool2d_neon)) \

@@ -59,8 +59,9 @@ Cost cost_resize(const Node& n, const Graph& g) {
   return {values * 11, node_bytes(n, g)};
 }
 
-uint64_t scratch_resize(const Node& n, const Graph&, int threads) {
-  return resize_normalize_scratch_bytes(n.attr_i("out_w"), threads);
+uint64_t scratch_resize(const Node& n, const Graph& g, int threads) {
+  const int64_t in_w = g.tensor(n.inputs[0]).shape[1];
+  return resize_normalize_scratch_bytes(in_w, n.attr_i("out_w"), threads);
 }
 
 std::unique_ptr<Step> bind_resize(const BindContext& c) {

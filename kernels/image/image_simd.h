@@ -17,8 +17,10 @@
 
 namespace dvr::image_simd {
 
+// rc: the row converters of T's ISA (pixel_format.h), for a bound bgr or nv12 view.
 template <class T>
-void resize_normalize(const ResizeNormalizeArgs& a, ThreadSlice ts) {
+void resize_normalize(const ResizeNormalizeArgs& a, ThreadSlice ts,
+                      pixel_detail::RowConverters rc) {
   using V = typename T::V;
   constexpr int kStep = 3 * T::W;  // values per step: W pixels of 3 channels
   const int64_t n = static_cast<int64_t>(a.out_w) * 3;
@@ -33,7 +35,7 @@ void resize_normalize(const ResizeNormalizeArgs& a, ThreadSlice ts) {
     stdv[k] = T::load(std_pattern + T::W * k);
   }
   resize_detail::for_each_row(
-      a, ts, [&](const float* top, const float* bottom, float hy, float ly, float* out) {
+      a, ts, rc, [&](const float* top, const float* bottom, float hy, float ly, float* out) {
         const V vh = T::splat(hy), vl = T::splat(ly);
         int64_t j = 0;
         for (; j + kStep <= n; j += kStep) {

@@ -8,6 +8,11 @@
 // converted to float.
 //
 // Layouts: image [in_h][in_w][3] u8 (RGB, HWC); output [out_h][out_w][3] f32 (NHWC, one image).
+// Source: `view` when it is non-null and bound (view->data non-null), else `image`. A bound view
+// (pixel_format.h; the caller checks it with image_view_error) gives exactly the bits of the packed
+// RGB image its pixels convert to: rgb rows are read in place at their stride, bgr and nv12 rows
+// are converted (pixel_format.h's row converters of the variant's ISA) into the thread's scratch
+// before the horizontal pass reads them.
 //
 // Canonical arithmetic (every variant), per axis of `in` source and `out` output pixels:
 //   scale = float(in) / float(out)
@@ -20,12 +25,14 @@
 // (separate multiplies and adds, no FMA; IEEE division). SIMD lanes run over the output row's
 // out_w * 3 values, so every variant performs the same operations per value.
 //
-// Threads split the output rows. Scratch: resize_normalize_scratch_bytes(out_w, nth) bytes; thread
-// ith uses its share for the x taps and the two horizontally interpolated source rows.
+// Threads split the output rows. Scratch: resize_normalize_scratch_bytes(in_w, out_w, nth) bytes;
+// thread ith uses its share for the x taps, the two horizontally interpolated source rows and one
+// converted source row (in_w * 3 bytes, reserved whatever the format: it is known at run time).
 #include <cstddef>
 #include <cstdint>
 
 #include "kernels/core/slice.h"
+#include "kernels/image/pixel_format.h"
 
 namespace dvr {
 
@@ -33,10 +40,11 @@ struct ResizeNormalizeArgs {
   const uint8_t* image = nullptr;  // [in_h][in_w][3]
   int32_t in_h = 0, in_w = 0;
   int32_t out_h = 0, out_w = 0;
-  const float* mean = nullptr;    // [3], 0-255 scale
-  const float* stddev = nullptr;  // [3]
-  float* out = nullptr;           // [out_h][out_w][3]
-  float* scratch = nullptr;       // resize_normalize_scratch_bytes(out_w, nth)
+  const float* mean = nullptr;      // [3], 0-255 scale
+  const float* stddev = nullptr;    // [3]
+  float* out = nullptr;             // [out_h][out_w][3]
+  float* scratch = nullptr;         // resize_normalize_scratch_bytes(in_w, out_w, nth)
+  const ImageView* view = nullptr;  // read at run time; bound (data non-null): replaces `image`
 };
 
 using ResizeNormalizeFn = void (*)(const ResizeNormalizeArgs& args, ThreadSlice ts);
@@ -62,13 +70,14 @@ static inline ResizeTap resize_tap(int32_t o, int32_t in, int32_t out) {
   return t;
 }
 
-// Floats of scratch per thread: out_w taps (4 words each) and two rows of out_w * 3 values.
-inline int64_t resize_normalize_scratch_floats_per_thread(int64_t out_w) {
-  return (out_w * 4 + 2 * out_w * 3 + 15) / 16 * 16;
+// Floats of scratch per thread: out_w taps (4 words each), two rows of out_w * 3 values and the
+// converted source row (in_w * 3 bytes, rounded up to whole floats).
+inline int64_t resize_normalize_scratch_floats_per_thread(int64_t in_w, int64_t out_w) {
+  return (out_w * 4 + 2 * out_w * 3 + (in_w * 3 + 3) / 4 + 15) / 16 * 16;
 }
 
-inline size_t resize_normalize_scratch_bytes(int64_t out_w, int nth) {
-  return static_cast<size_t>(resize_normalize_scratch_floats_per_thread(out_w) * nth) *
+inline size_t resize_normalize_scratch_bytes(int64_t in_w, int64_t out_w, int nth) {
+  return static_cast<size_t>(resize_normalize_scratch_floats_per_thread(in_w, out_w) * nth) *
          sizeof(float);
 }
 

@@ -4,6 +4,7 @@
 // linkage, as kernels/msda/bilinear.h, so each ISA file keeps its own copy.
 #include <cstdint>
 
+#include "kernels/image/pixel_rows.h"
 #include "kernels/image/resize_normalize.h"
 
 namespace dvr::resize_detail {
@@ -11,14 +12,16 @@ namespace dvr::resize_detail {
 struct ThreadScratch {
   ResizeTap* taps;  // [out_w]
   float* row[2];    // [out_w * 3] each: source rows interpolated along x
+  uint8_t* conv;    // [in_w * 3]: a bound view's source row converted to RGB
 };
 
 static inline ThreadScratch thread_scratch(const ResizeNormalizeArgs& a, ThreadSlice ts) {
-  float* base = a.scratch + resize_normalize_scratch_floats_per_thread(a.out_w) * ts.ith;
+  float* base = a.scratch + resize_normalize_scratch_floats_per_thread(a.in_w, a.out_w) * ts.ith;
   ThreadScratch s;
   s.taps = reinterpret_cast<ResizeTap*>(base);
   s.row[0] = base + static_cast<int64_t>(a.out_w) * 4;
   s.row[1] = s.row[0] + static_cast<int64_t>(a.out_w) * 3;
+  s.conv = reinterpret_cast<uint8_t*>(s.row[1] + static_cast<int64_t>(a.out_w) * 3);
   return s;
 }
 
@@ -26,10 +29,17 @@ static inline void x_taps(const ResizeNormalizeArgs& a, ResizeTap* taps) {
   for (int32_t ox = 0; ox < a.out_w; ++ox) taps[ox] = resize_tap(ox, a.in_w, a.out_w);
 }
 
-// dst[ox * 3 + c] = hx * src[x0][c] + lx * src[x1][c] for source row `iy`.
-static inline void horizontal(const ResizeNormalizeArgs& a, const ResizeTap* taps, int32_t iy,
-                              float* dst) {
-  const uint8_t* src = a.image + static_cast<int64_t>(iy) * a.in_w * 3;
+// Source row iy as packed RGB: args.image's row, or the bound view's (in place or converted into
+// s.conv).
+static inline const uint8_t* source_row(const ResizeNormalizeArgs& a, const ThreadScratch& s,
+                                        pixel_detail::RowConverters rc, int32_t iy) {
+  if (a.view && a.view->data) return pixel_detail::view_row(*a.view, iy, a.in_w, s.conv, rc);
+  return a.image + static_cast<int64_t>(iy) * a.in_w * 3;
+}
+
+// dst[ox * 3 + c] = hx * src[x0][c] + lx * src[x1][c] for the packed RGB source row `src`.
+static inline void horizontal(const ResizeNormalizeArgs& a, const ResizeTap* taps,
+                              const uint8_t* src, float* dst) {
   for (int32_t ox = 0; ox < a.out_w; ++ox) {
     const ResizeTap t = taps[ox];
     const uint8_t* p0 = src + t.i0 * 3;
@@ -41,9 +51,10 @@ static inline void horizontal(const ResizeNormalizeArgs& a, const ResizeTap* tap
 
 // Calls vertical(top, bottom, hy, ly, out_row) for every output row of this thread's share, with
 // the source rows interpolated along x (a row pair shared with the previous output row is reused:
-// the values are the same either way).
+// the values are the same either way). rc: the row converters of the caller's ISA.
 template <class Vertical>
-static inline void for_each_row(const ResizeNormalizeArgs& a, ThreadSlice ts, Vertical vertical) {
+static inline void for_each_row(const ResizeNormalizeArgs& a, ThreadSlice ts,
+                                pixel_detail::RowConverters rc, Vertical vertical) {
   const Range rows = split_range(a.out_h, ts);
   if (rows.empty()) return;
   ThreadScratch s = thread_scratch(a, ts);
@@ -59,12 +70,12 @@ static inline void for_each_row(const ResizeNormalizeArgs& a, ThreadSlice ts, Ve
         held[0] = held[1];
         held[1] = -1;
       } else {
-        horizontal(a, s.taps, ty.i0, s.row[0]);
+        horizontal(a, s.taps, source_row(a, s, rc, ty.i0), s.row[0]);
         held[0] = ty.i0;
       }
     }
     if (held[1] != ty.i1) {
-      horizontal(a, s.taps, ty.i1, s.row[1]);
+      horizontal(a, s.taps, source_row(a, s, rc, ty.i1), s.row[1]);
       held[1] = ty.i1;
     }
     vertical(s.row[0], s.row[1], ty.h, ty.l, a.out + oy * a.out_w * 3);

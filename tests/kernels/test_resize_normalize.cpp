@@ -40,7 +40,8 @@ struct Problem {
   }
   std::vector<float> run(ResizeNormalizeFn fn, int nth) const {
     std::vector<float> out(static_cast<size_t>(size.out_h) * size.out_w * 3, -7.25f);
-    std::vector<float> scratch(resize_normalize_scratch_bytes(size.out_w, nth) / sizeof(float));
+    std::vector<float> scratch(resize_normalize_scratch_bytes(size.in_w, size.out_w, nth) /
+                               sizeof(float));
     ResizeNormalizeArgs a;
     a.image = image.data();
     a.in_h = size.in_h;
