@@ -8,6 +8,7 @@
 
 #include "graph/ir.h"
 #include "kernels/core/slice.h"
+#include "kernels/image/pixel_format.h"
 #include "kernels/registry.h"
 
 namespace dvr {
@@ -33,6 +34,9 @@ struct BindContext {
   void* scratch = nullptr;
   uint64_t scratch_bytes = 0;
   int threads = 1;
+  // One per node input, or empty: a camera view (kernels/image/pixel_format.h) that a kernel
+  // reads at run time instead of the input's arena buffer when it is bound.
+  std::vector<const ImageView*> in_views = {};
 };
 
 struct OpDef {

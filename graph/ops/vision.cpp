@@ -76,6 +76,7 @@ std::unique_ptr<Step> bind_resize(const BindContext& c) {
   a.stddev = a.mean + 3;
   a.out = static_cast<float*>(c.out[0]);
   a.scratch = static_cast<float*>(c.scratch);
+  a.view = c.in_views.size() > 0 ? c.in_views[0] : nullptr;
   return kernel_step(c.kernels.resize_normalize, a);
 }
 
