@@ -463,23 +463,41 @@ std::unique_ptr<ModelFile> ModelFile::open(const std::string& path, const OpenOp
   }
 }
 
-std::unique_ptr<ModelFile> ModelFile::open_checked(const std::string& path,
-                                                   const OpenOptions& opt) {
-  Mapping m;
-  m.fd_ = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
-  if (m.fd_ < 0) fail_file(path, std::string("cannot open: ") + std::strerror(errno));
-  struct stat st;
-  if (fstat(m.fd_, &st) != 0) fail_file(path, std::string("cannot stat: ") + std::strerror(errno));
-  if (!S_ISREG(st.st_mode)) fail_file(path, "not a regular file");
-  m.size_ = static_cast<uint64_t>(st.st_size);
-  if (m.size_ > 0) {
-    m.addr_ = mmap(nullptr, m.size_, PROT_READ, MAP_PRIVATE, m.fd_, 0);
-    if (m.addr_ == MAP_FAILED) {
-      m.addr_ = nullptr;
-      fail_file(path, std::string("cannot map: ") + std::strerror(errno));
-    }
+std::unique_ptr<ModelFile> ModelFile::open_memory(const void* bytes, uint64_t size,
+                                                  const std::string& name, const OpenOptions& opt) {
+  if (bytes == nullptr) fail_file(name, "no file image (null pointer)");
+  if (reinterpret_cast<uintptr_t>(bytes) % 64 != 0)
+    fail_file(name, "the file image must be 64-byte aligned (its tensors are read in place)");
+  try {
+    return open_checked(name, opt, bytes, size);
+  } catch (const std::bad_alloc&) {
+    throw Error(name + ": out of memory while reading the file's metadata");
   }
-  const unsigned char* base = static_cast<const unsigned char*>(m.addr_);
+}
+
+std::unique_ptr<ModelFile> ModelFile::open_checked(const std::string& path, const OpenOptions& opt,
+                                                   const void* memory, uint64_t memory_size) {
+  Mapping m;
+  const unsigned char* base = static_cast<const unsigned char*>(memory);
+  if (memory != nullptr) {
+    m.size_ = memory_size;
+  } else {
+    m.fd_ = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+    if (m.fd_ < 0) fail_file(path, std::string("cannot open: ") + std::strerror(errno));
+    struct stat st;
+    if (fstat(m.fd_, &st) != 0)
+      fail_file(path, std::string("cannot stat: ") + std::strerror(errno));
+    if (!S_ISREG(st.st_mode)) fail_file(path, "not a regular file");
+    m.size_ = static_cast<uint64_t>(st.st_size);
+    if (m.size_ > 0) {
+      m.addr_ = mmap(nullptr, m.size_, PROT_READ, MAP_PRIVATE, m.fd_, 0);
+      if (m.addr_ == MAP_FAILED) {
+        m.addr_ = nullptr;
+        fail_file(path, std::string("cannot map: ") + std::strerror(errno));
+      }
+    }
+    base = static_cast<const unsigned char*>(m.addr_);
+  }
 
   std::unique_ptr<ModelFile> mf(new ModelFile());
   mf->path_ = path;
@@ -836,8 +854,13 @@ std::unique_ptr<ModelFile> ModelFile::open_checked(const std::string& path,
   }
 
   // The mapping now belongs to the ModelFile; the descriptor is no longer needed.
-  mf->map_ = m.addr_;
-  m.addr_ = nullptr;
+  if (memory != nullptr) {
+    mf->map_ = const_cast<void*>(memory);
+    mf->owns_map_ = false;
+  } else {
+    mf->map_ = m.addr_;
+    m.addr_ = nullptr;
+  }
   return mf;
 }
 
@@ -859,7 +882,7 @@ void ModelFile::lock() const {
 }
 
 ModelFile::~ModelFile() {
-  if (map_ != nullptr) munmap(map_, size_);
+  if (map_ != nullptr && owns_map_) munmap(map_, size_);
 }
 
 const MetaValue* ModelFile::find_meta(const std::string& key) const {

@@ -81,6 +81,12 @@ class ModelFile {
   // unknown version, metadata checksum mismatch, misaligned or overlapping tensors, tensor
   // checksum mismatch, non-finite weights, ...).
   static std::unique_ptr<ModelFile> open(const std::string& path, const OpenOptions& opt = {});
+  // The same over a file image in the caller's memory, read in place: `bytes` must be 64-byte
+  // aligned and stay valid and unchanged for the life of the ModelFile (and of every plan over
+  // it). `name` stands for the path in messages.
+  static std::unique_ptr<ModelFile> open_memory(const void* bytes, uint64_t size,
+                                                const std::string& name,
+                                                const OpenOptions& opt = {});
   ~ModelFile();
   ModelFile(const ModelFile&) = delete;
   ModelFile& operator=(const ModelFile&) = delete;
@@ -132,8 +138,11 @@ class ModelFile {
 
  private:
   ModelFile() = default;
-  static std::unique_ptr<ModelFile> open_checked(const std::string& path, const OpenOptions& opt);
+  static std::unique_ptr<ModelFile> open_checked(const std::string& path, const OpenOptions& opt,
+                                                 const void* memory = nullptr,
+                                                 uint64_t memory_size = 0);
   std::string path_;
+  bool owns_map_ = true;  // map_ is this file's mapping (false: the caller's memory)
   void* map_ = nullptr;
   uint64_t size_ = 0;
   uint32_t version_ = 0;
