@@ -8,6 +8,8 @@
 
 #include "kernels/arbiter/arbiter.h"
 #include "kernels/core/error.h"
+#include "kernels/image/pixel_format.h"
+#include "kernels/registry.h"
 #include "kernels/math/sincos_f64.h"
 #include "runtime/input_limits.h"
 #include "runtime/worker_pool.h"
@@ -69,9 +71,17 @@ std::unique_ptr<Planner> Planner::create(const std::string& path, const PlannerO
                                          bool verify_checksums) {
   if (options.vla_every < 1) throw Error("planner: vla_every must be at least 1");
   if (!(options.staleness_ms >= 0)) throw Error("planner: the staleness limit must be >= 0 ms");
+  OpenOptions o;
+  o.verify_checksums = verify_checksums;
+  return create(std::shared_ptr<ModelFile>(ModelFile::open(path, o)), options);
+}
+
+std::unique_ptr<Planner> Planner::create(std::shared_ptr<ModelFile> model, const PlannerOptions& options) {
+  if (options.vla_every < 1) throw Error("planner: vla_every must be at least 1");
+  if (!(options.staleness_ms >= 0)) throw Error("planner: the staleness limit must be >= 0 ms");
   std::unique_ptr<Planner> p(new Planner());
   p->options_ = options;
-  p->cycle_ = Session::load(path, verify_checksums);
+  p->cycle_ = Session::attach(std::move(model));
   p->cycle_->set_deadline(options.deadline_ms, options.stop_at_deadline);  // checks the value
   const ModelFile& m = p->cycle_->model();
   const bool diffvla = m.get_string("diffvla_pp.graph") == "diffvla_pp";
@@ -132,8 +142,13 @@ std::unique_ptr<Planner> Planner::create(const std::string& path, const PlannerO
     TensorRef from = p->cycle_->input(name);  // throws when the cycle plan lacks it
     if (from.nbytes() != to.nbytes())
       throw Error("planner: input '" + name + "' differs between the cycle and the VLA plans");
-    p->copies_.push_back({from.data, to.data, to.nbytes()});
+    // A camera image the caller binds to the cycle plan is converted from its binding instead.
+    const ImageView* view = p->cycle_->image_binding(name);
+    const Tensor& d = *to.desc;
+    p->copies_.push_back({from.data, to.data, to.nbytes(), view,
+                          view ? static_cast<int32_t>(d.shape[0]) : 0, view ? static_cast<int32_t>(d.shape[1]) : 0});
   }
+  p->image_to_rgb_ = p->cycle_->kernels().image_to_rgb;
   p->vla_trajectory_in_ = p->cycle_->input("vla.trajectory").f32();
   p->vla_available_in_ = static_cast<int32_t*>(p->cycle_->input("vla.available").data);
   p->vla_trajectory_out_ = p->vla_->output("vla.trajectory").f32();
@@ -209,7 +224,12 @@ void Planner::worker_loop() {
 
 void Planner::start_pass(const CycleInfo& info) {
   // The worker is idle: the VLA plan's inputs are free to overwrite.
-  for (const InputCopy& c : copies_) std::memcpy(c.to, c.from, c.bytes);
+  for (const InputCopy& c : copies_) {
+    if (c.view && c.view->data)
+      image_to_rgb_(*c.view, c.h, c.w, static_cast<uint8_t*>(c.to));
+    else
+      std::memcpy(c.to, c.from, c.bytes);
+  }
   {
     std::lock_guard<std::mutex> lk(mu_);
     busy_ = true;
@@ -220,6 +240,8 @@ void Planner::start_pass(const CycleInfo& info) {
   last_start_cycle_ = cycle_count_;
   wake_.notify_one();
 }
+
+void Planner::bind_image(const std::string& name, const ImageView* view) { cycle_->bind_image(name, view); }
 
 void Planner::wait_vla_idle() {
   if (!vla_) return;

@@ -88,6 +88,8 @@ class Planner {
   // worker. A budget covers both arenas (and the constants) in the asynchronous mode.
   static std::unique_ptr<Planner> create(const std::string& path, const PlannerOptions& options,
                                          bool verify_checksums = true);
+  // The same over a file already mapped (ModelFile::open or open_memory).
+  static std::unique_ptr<Planner> create(std::shared_ptr<ModelFile> model, const PlannerOptions& options);
   ~Planner();
   Planner(const Planner&) = delete;
   Planner& operator=(const Planner&) = delete;
@@ -97,6 +99,10 @@ class Planner {
   // The plan that runs every cycle: bind its inputs before run_cycle, read its outputs after.
   Session& cycle() { return *cycle_; }
   const Session& cycle() const { return *cycle_; }
+  // Binds a camera image to the cycle plan (Session::bind_image). Asynchronously, a VLA pass
+  // starts from a copy of it converted to packed RGB (kernels/image/pixel_format.h), the same bytes
+  // the cycle plan reads, so the caller may reuse its buffer once run_cycle returns.
+  void bind_image(const std::string& name, const ImageView* view);
   // The asynchronous mode's VLA plan (nullptr otherwise).
   const Session* vla_plan() const { return vla_.get(); }
   // Arena bytes of every plan together.
@@ -116,6 +122,12 @@ class Planner {
   // Blocks until no VLA pass is running.
   void wait_vla_idle();
   int64_t cycles() const { return cycle_count_; }
+  // What read_result reads besides the cycle plan's outputs (for a reader that must not allocate,
+  // include/diffvla/diffvla.h): why the last cycle's inputs were refused (empty: they were not),
+  // the VLA trajectory the asynchronous cycle plan bound, and the navigation command of its pass.
+  const std::string& input_error() const { return input_error_; }
+  const std::array<float, 24>& bound_vla_trajectory() const { return bound_trajectory_; }
+  int32_t used_vla_command() const { return used_command_; }
 
  private:
   Planner() = default;
@@ -155,7 +167,10 @@ class Planner {
     const void* from;
     void* to;
     uint64_t bytes;
+    const ImageView* view;  // the cycle plan's binding slot of an image input (else nullptr)
+    int32_t h, w;
   };
+  void (*image_to_rgb_)(const ImageView&, int32_t, int32_t, uint8_t*) = nullptr;
   std::vector<InputCopy> copies_;
   float* vla_trajectory_in_ = nullptr;  // the cycle plan's inputs
   int32_t* vla_available_in_ = nullptr;

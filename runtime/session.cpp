@@ -14,6 +14,7 @@
 #include "graph/ops.h"
 #include "kernels/core/cpu_features.h"
 #include "kernels/core/error.h"
+#include "kernels/image/pixel_format.h"
 #include "kernels/registry.h"
 #include "runtime/worker_pool.h"
 
@@ -142,11 +143,27 @@ void Session::compile(const SessionOptions& options) {
     if (pt.offset >= 0) return base + pt.offset;
     return const_cast<void*>(tt.data);
   };
+  // A binding slot for every camera image input (u8 [h, w, 3]); the steps reading it get its address.
+  std::vector<std::pair<int, std::unique_ptr<ImageView>>> views;
+  for (size_t t = 0; t < g.tensors().size(); ++t) {
+    const Tensor& tt = g.tensors()[t];
+    if (tt.role == TensorRole::input && tt.dtype == DType::u8 && tt.shape.size() == 3 && tt.shape[2] == 3)
+      views.emplace_back(static_cast<int>(t), std::make_unique<ImageView>());
+  }
+  auto view_of = [&](int t) -> const ImageView* {
+    for (const auto& v : views)
+      if (v.first == t) return v.second.get();
+    return nullptr;
+  };
   std::vector<std::unique_ptr<Step>> steps;
   for (size_t i = 0; i < g.nodes().size(); ++i) {
     const Node& n = g.nodes()[i];
     const PlannedNode& pn = plan->nodes()[i];
     BindContext ctx{n, g, kernels, {}, {}, nullptr, 0, threads};
+    bool viewed = false;
+    for (int in : n.inputs) viewed = viewed || view_of(in) != nullptr;
+    if (viewed)
+      for (int in : n.inputs) ctx.in_views.push_back(view_of(in));
     for (int in : n.inputs) ctx.in.push_back(pointer_of(in));
     for (int out : n.outputs) ctx.out.push_back(pointer_of(out));
     if (pn.scratch_offset >= 0) {
@@ -178,6 +195,8 @@ void Session::compile(const SessionOptions& options) {
   locked.keep = true;
   plan_ = std::move(plan);
   arena_ = std::move(arena);
+  image_views_ = std::move(views);
+  kernels_ = &kernels;
   steps_ = std::move(steps);
   step_ptrs_.clear();
   for (auto& s : steps_) step_ptrs_.push_back(s.get());
@@ -193,6 +212,36 @@ void Session::compile(const SessionOptions& options) {
     node_ms_.assign(steps_.size(), 0.0);
     last_run_ms_ = 0;
   }
+}
+
+void Session::bind_image(const std::string& name, const ImageView* view) {
+  const int t = plan().graph().find_tensor(name);
+  for (auto& v : image_views_) {
+    if (v.first != t) continue;
+    if (view == nullptr) {
+      *v.second = ImageView{};
+      return;
+    }
+    const Tensor& desc = plan_->graph().tensor(t);
+    if (view->data == nullptr) throw Error("session: input '" + name + "': the image has no pixels (null data)");
+    if (const char* why = image_view_error(*view, desc.shape[0], desc.shape[1]))
+      throw Error("session: input '" + name + "': " + why);
+    *v.second = *view;
+    return;
+  }
+  throw Error("session: the model has no camera image input '" + name + "'");
+}
+
+const ImageView* Session::image_binding(const std::string& name) const {
+  const int t = plan().graph().find_tensor(name);
+  for (const auto& v : image_views_)
+    if (v.first == t) return v.second.get();
+  return nullptr;
+}
+
+const KernelTable& Session::kernels() const {
+  if (!kernels_) throw Error("session: compile() has not been called");
+  return *kernels_;
 }
 
 TensorRef Session::ref(int t) const {

@@ -19,6 +19,8 @@
 namespace dvr {
 
 class WorkerPool;
+struct ImageView;
+struct KernelTable;
 
 enum class Engine : uint8_t { pool, openmp };
 
@@ -106,6 +108,18 @@ class Session {
   bool has_input(const std::string& name) const;
   bool has_output(const std::string& name) const;
 
+  // Camera images read in place (kernels/image/pixel_format.h): binds the caller's image to the
+  // u8 [h, w, 3] input `name`, so that every later run reads it there (in its pixel format, with
+  // its strides) instead of the input's arena bytes; nullptr unbinds. The view is validated
+  // against the input's size (dvr::Error names the problem) and copied; the pixels it points to
+  // must stay valid while bound. compile() clears every binding.
+  void bind_image(const std::string& name, const ImageView* view);
+  // The binding slot of image input `name` (its data is nullptr while unbound; the address is
+  // stable until the next compile), or nullptr when `name` is not an image input.
+  const ImageView* image_binding(const std::string& name) const;
+  // The kernels the plan was bound with.
+  const KernelTable& kernels() const;
+
   // One cycle over the compiled plan on the session's threads. No heap allocation.
   void run();
   // Plan nodes [begin, end) on the calling thread alone, in plan order; no timing. Only a
@@ -147,6 +161,9 @@ class Session {
   std::unique_ptr<WorkerPool> pool_;
   std::unique_ptr<std::atomic<int64_t>[]> node_end_ns_;
   std::vector<std::pair<void*, size_t>> locked_constants_;  // page ranges mlock'ed
+  // One binding slot per image input (graph tensor id, view), read by the steps that take it.
+  std::vector<std::pair<int, std::unique_ptr<ImageView>>> image_views_;
+  const KernelTable* kernels_ = nullptr;
   int threads_ = 1;
   bool profiling_ = false;
   double last_run_ms_ = 0;
