@@ -1,7 +1,9 @@
 # The session (no OpenCV: what an ECU links) ...
 add_library(dvr_runtime STATIC session.cpp model_gen.cpp planning_result.cpp json_value.cpp
-  planner.cpp vla_outcome.cpp latency.cpp build_info.cpp worker_pool.cpp)
+  planner.cpp vla_outcome.cpp latency.cpp build_info.cpp worker_pool.cpp c_api.cpp)
 dvr_project_target(dvr_runtime)
+# The public headers (include/diffvla): the C API and its C++ wrapper.
+target_include_directories(dvr_runtime PUBLIC ${PROJECT_SOURCE_DIR}/include)
 target_link_libraries(dvr_runtime PUBLIC dvr_graph OpenMP::OpenMP_CXX Threads::Threads)
 
 # The build's provenance (version, git revision, compiler, flags), regenerated at every build and

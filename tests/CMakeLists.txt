@@ -131,6 +131,10 @@ if(NOT DVR_KERNELS_ONLY)
     target_link_libraries(test_vla PRIVATE dvr_runtime)
     set_tests_properties(test_vla PROPERTIES FIXTURES_REQUIRED vla_tiny_model
                          ENVIRONMENT "${_dvr_vla_tiny_env}")
+    dvr_add_test(test_c_api runtime/test_c_api.cpp support/alloc_counter.cpp)
+    target_link_libraries(test_c_api PRIVATE dvr_runtime)
+    set_tests_properties(test_c_api PROPERTIES FIXTURES_REQUIRED vla_tiny_model
+                         ENVIRONMENT "${_dvr_vla_tiny_env}")
     add_test(NAME test_cli_run
              COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/cli/test_cli_run.py
                      $<TARGET_FILE:diffvla> ${CMAKE_CURRENT_BINARY_DIR}/vla_tiny_seed1.dvr
