@@ -44,7 +44,7 @@ macro(dvr_find_dependencies)
   find_package(Threads REQUIRED)
   find_package(OpenMP REQUIRED COMPONENTS CXX)
 
-  # A cross build takes OpenCV, oneDNN and Google Benchmark from the sysroot that the toolchain
+  # A cross build takes libpng, libjpeg, OpenCV, oneDNN and Google Benchmark from the sysroot that the toolchain
   # file points at (toolchains/aarch64-linux-gnu.cmake sets DVR_SYSROOT and DVR_SYSROOT_READY).
   if(CMAKE_CROSSCOMPILING AND NOT DVR_KERNELS_ONLY AND DEFINED DVR_SYSROOT_READY
      AND NOT DVR_SYSROOT_READY)
@@ -52,19 +52,42 @@ macro(dvr_find_dependencies)
                         "(or configure with -DDVR_KERNELS_ONLY=ON for the kernels alone)")
   endif()
 
-  find_path(DVR_EIGEN_INCLUDE Eigen/Core PATHS /usr/include/eigen3 PATH_SUFFIXES eigen3
-            CMAKE_FIND_ROOT_PATH_BOTH REQUIRED)
-  add_library(dvr_eigen INTERFACE)
-  target_include_directories(dvr_eigen SYSTEM INTERFACE ${DVR_EIGEN_INCLUDE})
-
   if(NOT DVR_KERNELS_ONLY)
-  find_path(DVR_OPENCV_INCLUDE opencv2/core.hpp PATH_SUFFIXES opencv4 REQUIRED)
-  add_library(dvr_opencv INTERFACE)
-  target_include_directories(dvr_opencv SYSTEM INTERFACE ${DVR_OPENCV_INCLUDE})
+  # Scene images are decoded with libpng and libjpeg(-turbo) directly (runtime/scene.cpp).
+  find_package(PNG REQUIRED)
+  find_package(JPEG REQUIRED)
+
+  # OpenCV draws the pictures of `diffvla run --viz` (runtime/viz.cpp) and nothing else; several
+  # tests use it to make and check images. DVR_WITH_OPENCV defaults to whether it is found.
+  find_path(DVR_OPENCV_INCLUDE opencv2/core.hpp PATH_SUFFIXES opencv4)
+  set(_dvr_opencv_found ON)
+  if(NOT DVR_OPENCV_INCLUDE)
+    set(_dvr_opencv_found OFF)
+  endif()
   foreach(_m imgcodecs imgproc core)
-    find_library(DVR_OPENCV_${_m} opencv_${_m} REQUIRED)
-    target_link_libraries(dvr_opencv INTERFACE ${DVR_OPENCV_${_m}})
+    find_library(DVR_OPENCV_${_m} opencv_${_m})
+    if(NOT DVR_OPENCV_${_m})
+      set(_dvr_opencv_found OFF)
+    endif()
   endforeach()
+  option(DVR_WITH_OPENCV "Draw pictures (diffvla run --viz) and build the tests that use OpenCV"
+         ${_dvr_opencv_found})
+  if(DVR_WITH_OPENCV AND NOT _dvr_opencv_found)
+    message(FATAL_ERROR "DVR_WITH_OPENCV is ON but OpenCV (core, imgproc, imgcodecs) was not found "
+                        "(configure with -DDVR_WITH_OPENCV=OFF to build without pictures)")
+  endif()
+  if(DVR_WITH_OPENCV)
+    message(STATUS "OpenCV: ${DVR_OPENCV_INCLUDE}: pictures (--viz) and the OpenCV-based tests are built")
+    add_library(dvr_opencv INTERFACE)
+    target_include_directories(dvr_opencv SYSTEM INTERFACE ${DVR_OPENCV_INCLUDE})
+    foreach(_m imgcodecs imgproc core)
+      target_link_libraries(dvr_opencv INTERFACE ${DVR_OPENCV_${_m}})
+    endforeach()
+    target_compile_definitions(dvr_opencv INTERFACE DVR_WITH_OPENCV=1)
+  else()
+    message(STATUS "OpenCV: not used (DVR_WITH_OPENCV=OFF): no pictures (--viz); the tests that "
+                   "need OpenCV are not built")
+  endif()
   endif()
 
   if(DVR_WITH_ONEDNN)

@@ -23,10 +23,18 @@ add_dependencies(dvr_runtime dvr_build_info)
 set_source_files_properties(build_info.cpp PROPERTIES OBJECT_DEPENDS ${DVR_BUILD_INFO_HEADER})
 target_include_directories(dvr_runtime PRIVATE ${CMAKE_CURRENT_BINARY_DIR}/generated)
 
-# ... and scene folders and pictures (image decoding and drawing with OpenCV).
-add_library(dvr_scene STATIC scene.cpp viz.cpp)
+# ... scene folders (image decoding with libpng and libjpeg) ...
+add_library(dvr_scene STATIC scene.cpp)
 dvr_project_target(dvr_scene)
-target_link_libraries(dvr_scene PUBLIC dvr_runtime dvr_opencv)
+target_link_libraries(dvr_scene PUBLIC dvr_runtime PRIVATE PNG::PNG JPEG::JPEG)
+
+# ... and pictures (drawing with OpenCV; without it write_visualization refuses).
+add_library(dvr_viz STATIC viz.cpp)
+dvr_project_target(dvr_viz)
+target_link_libraries(dvr_viz PUBLIC dvr_scene)
+if(DVR_WITH_OPENCV)
+  target_link_libraries(dvr_viz PRIVATE dvr_opencv)
+endif()
 
 add_library(dvr_cli_options STATIC cli/args.cpp cli/options.cpp)
 dvr_project_target(dvr_cli_options)
@@ -34,5 +42,4 @@ target_link_libraries(dvr_cli_options PUBLIC dvr_runtime)
 
 add_executable(diffvla cli/diffvla.cpp)
 dvr_project_target(diffvla)
-target_link_libraries(diffvla PRIVATE dvr_scene dvr_cli_options)
-target_compile_definitions(diffvla PRIVATE DVR_VERSION="${PROJECT_VERSION}")
+target_link_libraries(diffvla PRIVATE dvr_scene dvr_viz dvr_cli_options)

@@ -8,11 +8,12 @@
 #include <cctype>
 #include <cerrno>
 #include <cmath>
+#include <csetjmp>
+#include <cstdio>
 #include <cstring>
 
-#include <opencv2/core.hpp>
-#include <opencv2/imgcodecs.hpp>
-#include <opencv2/imgproc.hpp>
+#include <jpeglib.h>
+#include <png.h>
 
 #include "kernels/arbiter/arbiter.h"
 #include "kernels/core/error.h"
@@ -815,6 +816,154 @@ class JpegScanCheck {
   uint8_t byte_ = 0;
 };
 
+// Decoding proper, with libpng and libjpeg-turbo, of files whose structure has been checked: the
+// result is 8-bit RGB, row by row into `row` (width x 3 bytes), each row handed to `take(y)`. The
+// settings are those of OpenCV's imdecode(IMREAD_COLOR): a grey image is replicated, alpha is
+// dropped, a palette is expanded; JPEG uses the library's default (accurate integer) IDCT and
+// fancy upsampling, and no EXIF orientation is applied. A library error ends the decode through
+// longjmp back to the setjmp of the function that started it, which holds no C++ object with a
+// destructor between the two: the message is kept in `DecodeError` and thrown by the caller.
+struct DecodeError {
+  char message[JMSG_LENGTH_MAX > 256 ? JMSG_LENGTH_MAX : 256] = {};
+};
+
+// Takes one decoded row (0-based, top first) out of the row buffer.
+using RowSink = void (*)(void* ctx, int64_t y, const uint8_t* row);
+
+struct PngSource {
+  const uint8_t* data = nullptr;
+  size_t size = 0, pos = 0;
+  DecodeError* error = nullptr;
+};
+
+void png_read_bytes(png_structp png, png_bytep out, png_size_t n) {
+  PngSource* src = static_cast<PngSource*>(png_get_io_ptr(png));
+  if (n > src->size - src->pos) png_error(png, "the image data ends early");
+  std::memcpy(out, src->data + src->pos, n);
+  src->pos += n;
+}
+
+void png_on_error(png_structp png, png_const_charp msg) {
+  PngSource* src = static_cast<PngSource*>(png_get_io_ptr(png));
+  std::snprintf(src->error->message, sizeof src->error->message, "%s", msg);
+  png_longjmp(png, 1);
+}
+
+// Warnings (a file's structure has been checked: none is expected) are not printed.
+void png_on_warning(png_structp, png_const_charp) {}
+
+// Returns false, with the message in `error`, when libpng fails.
+bool png_decode(const std::string& bytes, int64_t width, int64_t height, uint8_t* row, RowSink take, void* ctx,
+                DecodeError* error) {
+  PngSource src;
+  src.data = reinterpret_cast<const uint8_t*>(bytes.data());
+  src.size = bytes.size();
+  src.error = error;
+  png_structp png = png_create_read_struct(PNG_LIBPNG_VER_STRING, nullptr, png_on_error, png_on_warning);
+  if (!png) {
+    std::snprintf(error->message, sizeof error->message, "out of memory");
+    return false;
+  }
+  png_infop info = png_create_info_struct(png);
+  if (!info) {
+    png_destroy_read_struct(&png, nullptr, nullptr);
+    std::snprintf(error->message, sizeof error->message, "out of memory");
+    return false;
+  }
+  png_set_read_fn(png, &src, png_read_bytes);
+  if (setjmp(png_jmpbuf(png))) {
+    png_destroy_read_struct(&png, &info, nullptr);
+    return false;
+  }
+  png_set_user_limits(png, static_cast<png_uint_32>(kSceneImageMaxSide), static_cast<png_uint_32>(kSceneImageMaxSide));
+  png_read_info(png, info);
+  const int colour = png_get_color_type(png, info);
+  if (png_get_image_width(png, info) != static_cast<png_uint_32>(width) ||
+      png_get_image_height(png, info) != static_cast<png_uint_32>(height) || png_get_bit_depth(png, info) != 8)
+    png_error(png, "the decoder reads another size or bit depth than the header");
+  if (colour == PNG_COLOR_TYPE_PALETTE) png_set_palette_to_rgb(png);
+  if ((colour & PNG_COLOR_MASK_COLOR) == 0) png_set_gray_to_rgb(png);
+  if (colour & PNG_COLOR_MASK_ALPHA) png_set_strip_alpha(png);
+  png_read_update_info(png, info);
+  if (png_get_rowbytes(png, info) != static_cast<size_t>(width) * 3) png_error(png, "the decoder does not give RGB rows");
+  for (int64_t y = 0; y < height; ++y) {
+    png_read_row(png, row, nullptr);
+    take(ctx, y, row);
+  }
+  png_read_end(png, nullptr);
+  png_destroy_read_struct(&png, &info, nullptr);
+  return true;
+}
+
+struct JpegErrorManager {
+  jpeg_error_mgr pub;
+  std::jmp_buf jump;
+  DecodeError* error = nullptr;
+};
+
+void jpeg_on_error(j_common_ptr cinfo) {
+  JpegErrorManager* e = reinterpret_cast<JpegErrorManager*>(cinfo->err);
+  char msg[JMSG_LENGTH_MAX] = {};
+  (*cinfo->err->format_message)(cinfo, msg);
+  std::snprintf(e->error->message, sizeof e->error->message, "%s", msg);
+  std::longjmp(e->jump, 1);
+}
+
+// Trace and warning messages (the scan has been checked: no warning is expected) are not printed.
+void jpeg_on_message(j_common_ptr, int) {}
+
+bool jpeg_decode(const std::string& bytes, int64_t width, int64_t height, uint8_t* row, RowSink take, void* ctx,
+                 DecodeError* error) {
+  jpeg_decompress_struct cinfo;
+  JpegErrorManager jerr;
+  cinfo.err = jpeg_std_error(&jerr.pub);
+  jerr.pub.error_exit = jpeg_on_error;
+  jerr.pub.emit_message = jpeg_on_message;
+  jerr.error = error;
+  if (setjmp(jerr.jump)) {
+    jpeg_destroy_decompress(&cinfo);
+    return false;
+  }
+  jpeg_create_decompress(&cinfo);
+  jpeg_mem_src(&cinfo, reinterpret_cast<const unsigned char*>(bytes.data()), static_cast<unsigned long>(bytes.size()));
+  jpeg_read_header(&cinfo, TRUE);
+  cinfo.out_color_space = JCS_RGB;
+  jpeg_start_decompress(&cinfo);
+  bool ok = cinfo.output_width == static_cast<JDIMENSION>(width) &&
+            cinfo.output_height == static_cast<JDIMENSION>(height) && cinfo.output_components == 3;
+  if (!ok) std::snprintf(error->message, sizeof error->message, "the decoder reads another size than the header");
+  for (int64_t y = 0; ok && y < height; ++y) {
+    JSAMPROW rows[1] = {row};
+    ok = jpeg_read_scanlines(&cinfo, rows, 1) == 1;
+    if (!ok) std::snprintf(error->message, sizeof error->message, "the image data ends early");
+    if (ok) take(ctx, y, row);
+  }
+  if (!ok) {
+    jpeg_destroy_decompress(&cinfo);
+    return false;
+  }
+  jpeg_finish_decompress(&cinfo);
+  jpeg_destroy_decompress(&cinfo);
+  return true;
+}
+
+// The rows of a decoded image into a SceneImage: RGB as decoded, or a mask's 0/1 from the first
+// channel (red, or the grey value).
+struct ImageSink {
+  SceneImage* img = nullptr;
+  bool mask = false;
+  static void take(void* ctx, int64_t y, const uint8_t* row) {
+    const ImageSink* s = static_cast<const ImageSink*>(ctx);
+    const size_t w = static_cast<size_t>(s->img->width);
+    if (s->mask) {
+      uint8_t* out = s->img->pixels.data() + static_cast<size_t>(y) * w;
+      for (size_t x = 0; x < w; ++x) out[x] = row[3 * x] > 127 ? 1 : 0;
+    } else {
+      std::memcpy(s->img->pixels.data() + static_cast<size_t>(y) * w * 3, row, w * 3);
+    }
+  }
+};
+
 // The extension in lower case with its dot ("" when none).
 std::string lower_extension(const std::string& path) {
   const size_t slash = path.find_last_of('/');
@@ -937,38 +1086,20 @@ SceneImage read_scene_image(const std::string& path, SceneImageKind kind, int64_
   }
   if (!png) JpegScanCheck(bytes, path).run();
   const std::string& encoded = critical.empty() ? bytes : critical;
-  cv::Mat m;
-  try {
-    // The bytes already read and checked, decoded as stored: applying an EXIF orientation would
-    // swap the width and height just checked.
-    const cv::Mat buf(1, static_cast<int>(encoded.size()), CV_8U, const_cast<char*>(encoded.data()));
-    m = cv::imdecode(buf, cv::IMREAD_COLOR | cv::IMREAD_IGNORE_ORIENTATION);
-  } catch (const cv::Exception& e) {
-    throw Error(path + ": cannot decode the image (" + e.what() + ")");
-  }
-  if (m.empty()) throw Error(path + ": cannot decode the image data");
-  if (m.depth() != CV_8U || m.channels() != 3 || m.cols != h.width || m.rows != h.height)
-    throw Error(path + ": the decoded image differs from its header");
   SceneImage img;
   img.path = path;
-  img.width = m.cols;
-  img.height = m.rows;
-  if (mask) {
-    img.channels = 1;
-    img.pixels.resize(static_cast<size_t>(img.width * img.height));
-    // OpenCV gives BGR: the file's first channel (red, or the grey value) is plane 2.
-    for (int y = 0; y < m.rows; ++y) {
-      const uint8_t* row = m.ptr<uint8_t>(y);
-      for (int x = 0; x < m.cols; ++x)
-        img.pixels[static_cast<size_t>(y) * static_cast<size_t>(m.cols) + static_cast<size_t>(x)] =
-            row[3 * x + 2] > 127 ? 1 : 0;
-    }
-  } else {
-    cv::Mat rgb;
-    cv::cvtColor(m, rgb, cv::COLOR_BGR2RGB);
-    img.channels = 3;
-    img.pixels.assign(rgb.data, rgb.data + rgb.total() * 3);
-  }
+  img.width = h.width;
+  img.height = h.height;
+  img.channels = mask ? 1 : 3;
+  img.pixels.resize(static_cast<size_t>(h.width * h.height * img.channels));
+  std::vector<uint8_t> row(static_cast<size_t>(h.width) * 3);
+  ImageSink sink;
+  sink.img = &img;
+  sink.mask = mask;
+  DecodeError error;
+  const bool ok = png ? png_decode(encoded, h.width, h.height, row.data(), ImageSink::take, &sink, &error)
+                      : jpeg_decode(encoded, h.width, h.height, row.data(), ImageSink::take, &sink, &error);
+  if (!ok) throw Error(path + ": cannot decode the image (" + (png ? "libpng: " : "libjpeg: ") + error.message + ")");
   return img;
 }
 

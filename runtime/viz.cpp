@@ -4,16 +4,21 @@
 #include <cmath>
 #include <cstdio>
 
+#include "kernels/core/error.h"
+
+#if DVR_WITH_OPENCV
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
-#include "kernels/core/error.h"
 #include "runtime/planning_result.h"
 #include "runtime/scene.h"
 #include "runtime/session.h"
+#endif
 
 namespace dvr {
+
+#if DVR_WITH_OPENCV
 
 namespace {
 
@@ -170,5 +175,17 @@ void write_visualization(const std::string& path, const Session& s, const Scene&
   draw_camera(cam, s, scene, r);
   if (!cv::imwrite(path, canvas)) throw Error("cannot write " + path);
 }
+
+bool pictures_available() { return true; }
+
+#else
+
+void write_visualization(const std::string&, const Session&, const Scene&, const PlanningResult&) {
+  throw Error(kNoPicturesMessage);
+}
+
+bool pictures_available() { return false; }
+
+#endif
 
 }  // namespace dvr

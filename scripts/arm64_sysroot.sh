@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Builds the arm64 sysroot that the aarch64 cross build links against and that qemu-aarch64 runs
-# the tests in (qemu-aarch64 -L <sysroot>): oneDNN, OpenCV core/imgproc/imgcodecs and Google
-# Benchmark for arm64, every shared library they need at load time, and the arm64 C/C++ runtime
+# the tests in (qemu-aarch64 -L <sysroot>): oneDNN, OpenCV core/imgproc/imgcodecs, libpng,
+# libjpeg-turbo and zlib (shared and static) and Google Benchmark for arm64, every shared library they need at load time, and the arm64 C/C++ runtime
 # (libc, ld-linux, libstdc++, libgcc_s, libgomp), so that qemu never mixes in another libc.
 #
 # Nothing arm64 is installed with apt (amd64 and arm64 oneDNN cannot be installed side by side):
@@ -32,6 +32,7 @@ ROOT_PACKAGES=(
   libopencv-core406 libopencv-imgproc406 libopencv-imgcodecs406
   libopencv-core-dev libopencv-imgproc-dev libopencv-imgcodecs-dev
   libbenchmark1debian libbenchmark-dev
+  libpng-dev libpng16-16 libjpeg62-turbo-dev libjpeg62-turbo zlib1g-dev zlib1g
 )
 # Where the arm64 loader looks for libraries, in its order.
 LIB_DIRS=("lib/$TRIPLET" "usr/lib/$TRIPLET" lib usr/lib)

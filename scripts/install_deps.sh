@@ -18,7 +18,7 @@ PACKAGES=(
   # (only recommended by clang, so named), and clang's OpenMP runtime
   clang libclang-rt-14-dev libomp-dev
   # libraries (the aarch64 build takes their arm64 builds from the sysroot)
-  libeigen3-dev
+  libpng-dev libjpeg62-turbo-dev
   libopencv-core-dev libopencv-imgproc-dev libopencv-imgcodecs-dev
   libdnnl-dev libbenchmark-dev googletest
   # the instruction-count gate (tests/perf): callgrind and its client-request header
@@ -85,6 +85,7 @@ done
   die "clang's libFuzzer runtime is missing (libclang-rt-14-dev)"
 [[ -f /usr/src/googletest/CMakeLists.txt ]] || die "GoogleTest sources missing in /usr/src/googletest"
 [[ -f /usr/include/oneapi/dnnl/dnnl.hpp ]] || die "oneDNN headers missing (libdnnl-dev)"
+[[ -f /usr/include/png.h && -f /usr/include/jpeglib.h ]] || die "libpng / libjpeg headers missing (libpng-dev, libjpeg62-turbo-dev)"
 [[ -f /usr/include/opencv4/opencv2/imgcodecs.hpp ]] || die "OpenCV headers missing"
 [[ -f /usr/include/benchmark/benchmark.h ]] || die "Google Benchmark headers missing"
 /usr/bin/python3 -c 'import numpy, torch' 2>/dev/null ||

@@ -58,8 +58,16 @@ if(NOT DVR_KERNELS_ONLY)
   # (a fixture) and the runtime is compared with those fresh outputs instead.
   set(DVR_VOCAB_DIR "${PROJECT_SOURCE_DIR}/../shared/data/vocab" CACHE PATH "trajectory vocabularies")
   set(_dvr_py_env "PYTHONPATH=${PROJECT_SOURCE_DIR}/weights/python;DVR_VOCAB_DIR=${DVR_VOCAB_DIR}")
+  # The golden comparisons and test_scene make and read images with OpenCV: without it
+  # (DVR_WITH_OPENCV=OFF) they are not built.
+  if(NOT DVR_WITH_OPENCV)
+    message(STATUS "No OpenCV: test_e2e_golden, test_vla_golden, test_scene and the fuzz seed "
+                   "maker are not built")
+  endif()
+  if(DVR_WITH_OPENCV)
   dvr_add_test(test_e2e_golden runtime/test_e2e_golden.cpp support/golden_compare.cpp)
   target_link_libraries(test_e2e_golden PRIVATE dvr_runtime dvr_opencv)
+  endif()
   add_test(NAME e2e_tiny_export
            COMMAND /usr/bin/python3 -m dvr_model export-e2e --config tiny --seed 1
                    --out ${CMAKE_CURRENT_BINARY_DIR}/e2e_tiny_seed1.dvr)
@@ -77,20 +85,27 @@ if(NOT DVR_KERNELS_ONLY)
   endif()
   set_tests_properties(${_dvr_tiny_fixtures} PROPERTIES FIXTURES_SETUP e2e_tiny_model
                        ENVIRONMENT "${_dvr_py_env}")
+  if(DVR_WITH_OPENCV)
   set_tests_properties(test_e2e_golden PROPERTIES FIXTURES_REQUIRED e2e_tiny_model
                        ENVIRONMENT "DVR_E2E_MODEL=${CMAKE_CURRENT_BINARY_DIR}/e2e_tiny_seed1.dvr;DVR_E2E_GOLDEN_DIR=${_dvr_golden_tiny}")
+  endif()
   # Stored output hashes of the tiny model on the golden scene, checked on both architectures.
   # Scene folders: validation of every file a scene brings in (docs/SCENE_FORMAT.md).
+  if(DVR_WITH_OPENCV)
   dvr_add_test(test_scene runtime/test_scene.cpp)
-  target_link_libraries(test_scene PRIVATE dvr_scene)
+  target_link_libraries(test_scene PRIVATE dvr_scene dvr_opencv)
   target_compile_definitions(test_scene PRIVATE DVR_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  endif()
+  # Decoding against images with known pixels, written without any image library.
+  dvr_add_test(test_scene_decode runtime/test_scene_decode.cpp)
+  target_link_libraries(test_scene_decode PRIVATE dvr_scene JPEG::JPEG)
   dvr_add_test(test_e2e_hashes runtime/test_e2e_hashes.cpp)
   target_link_libraries(test_e2e_hashes PRIVATE dvr_scene)
   set_tests_properties(test_e2e_hashes PROPERTIES FIXTURES_REQUIRED e2e_tiny_model
                        ENVIRONMENT "DVR_E2E_MODEL=${CMAKE_CURRENT_BINARY_DIR}/e2e_tiny_seed1.dvr;DVR_E2E_SCENE_DIR=${PROJECT_SOURCE_DIR}/tests/golden/e2e_tiny/scene;DVR_E2E_HASHES=${PROJECT_SOURCE_DIR}/tests/golden/e2e_tiny/runtime_hashes.txt")
   # The medium golden (full widths, V = 8192; ~90 GFLOP per cycle): natively only, its scene
   # rendered by the Python tools.
-  if(NOT CMAKE_CROSSCOMPILING_EMULATOR)
+  if(NOT CMAKE_CROSSCOMPILING_EMULATOR AND DVR_WITH_OPENCV)
     add_test(NAME e2e_medium_export
              COMMAND /usr/bin/python3 -m dvr_model export-e2e --config medium --seed 1
                      --out ${CMAKE_CURRENT_BINARY_DIR}/e2e_medium_seed1.dvr)
@@ -144,7 +159,7 @@ if(NOT DVR_KERNELS_ONLY)
     set_tests_properties(test_cli_fail_closed PROPERTIES FIXTURES_REQUIRED vla_tiny_model
                          ENVIRONMENT "${_dvr_py_env}")
   endif()
-  if(NOT CMAKE_CROSSCOMPILING_EMULATOR AND EXISTS "${DVR_VOCAB_DIR}/trajectory_anchors_32.npy")
+  if(NOT CMAKE_CROSSCOMPILING_EMULATOR AND DVR_WITH_OPENCV AND EXISTS "${DVR_VOCAB_DIR}/trajectory_anchors_32.npy")
     dvr_add_test(test_vla_golden runtime/test_vla_golden.cpp support/golden_compare.cpp)
     target_link_libraries(test_vla_golden PRIVATE dvr_runtime dvr_opencv)
     set_tests_properties(test_vla_golden PROPERTIES FIXTURES_REQUIRED vla_tiny_model

@@ -17,6 +17,8 @@ dvr_add_fuzzer(fuzz_cli fuzz_cli.cpp)
 target_link_libraries(fuzz_cli PRIVATE dvr_cli_options)
 
 # Writes the generated seeds (model files through ModelWriter, images through OpenCV).
+if(DVR_WITH_OPENCV)
 add_executable(dvr_fuzz_make_seeds make_seeds.cpp)
 dvr_project_target(dvr_fuzz_make_seeds)
 target_link_libraries(dvr_fuzz_make_seeds PRIVATE dvr_weights dvr_opencv)
+endif()
