@@ -158,6 +158,9 @@ if(NOT DVR_KERNELS_ONLY)
                      ${CMAKE_CURRENT_BINARY_DIR}/cli_fail_closed)
     set_tests_properties(test_cli_fail_closed PROPERTIES FIXTURES_REQUIRED vla_tiny_model
                          ENVIRONMENT "${_dvr_py_env}")
+    add_test(NAME test_cli_usage
+             COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/cli/test_cli_usage.py
+                     $<TARGET_FILE:diffvla> ${PROJECT_SOURCE_DIR})
   endif()
   if(NOT CMAKE_CROSSCOMPILING_EMULATOR AND DVR_WITH_OPENCV AND EXISTS "${DVR_VOCAB_DIR}/trajectory_anchors_32.npy")
     dvr_add_test(test_vla_golden runtime/test_vla_golden.cpp support/golden_compare.cpp)

@@ -17,6 +17,8 @@
 #include "graph/json.h"
 #include "kernels/core/cpu_features.h"
 #include "kernels/core/error.h"
+#include "kernels/registry.h"
+#include "runtime/build_info.h"
 #include "runtime/cli/args.h"
 #include "runtime/cli/options.h"
 #include "runtime/latency.h"
@@ -26,51 +28,10 @@
 #include "runtime/scene.h"
 #include "runtime/session.h"
 #include "runtime/viz.h"
+#include "weights/gguf_layout.h"
 
 namespace dvr {
 namespace {
-
-const char* kUsage =
-    "usage: diffvla <command> [options]\n"
-    "\n"
-    "commands:\n"
-    "  inspect FILE [--no-verify]        metadata, tensors, sizes and checksum status of a model file\n"
-    "  plan FILE [options] [--json]      compile the plan and print it (per node and totals)\n"
-    "  run --model FILE [options]        compile, run and print results and timings\n"
-    "      [--scene DIR] [--scene-mask]  the scene to plan from (DiffVLA++ models); use its drivable mask\n"
-    "      [--repeat N] [--json OUT]     runs to time after a warm-up; write the result as JSON\n"
-    "      [--samples OUT.csv]           write every timed cycle's total and per-stage times (ms)\n"
-    "      [--viz OUT.png]               BEV with the candidates and the camera view with the trajectory\n"
-    "      [--vla MODE]                  VLA branch: every (default when the file has it), async or off\n"
-    "      [--vla-every N]               async: start a VLA pass at most every N cycles (default 4)\n"
-    "      [--vla-threads N]             async: threads of the VLA pass (default half of --threads)\n"
-    "      [--staleness MS]              async: ignore VLA results older than MS (default 2000)\n"
-    "      [--cycle-ms MS]               async: pace the --repeat cycles MS apart (default 100)\n"
-    "      [--deadline-ms MS]            a per-cycle deadline: overruns are reported (stage, node, ms)\n"
-    "      [--stop-at-deadline]          stop a cycle at its deadline: it fails (exit 3), no plan\n"
-    "  gen --config NAME --out FILE      write a synthetic model file (--seed N; --list shows configs)\n"
-    "  cpu                               CPU features and the ISA levels this machine can run\n"
-    "  --version                         the tool's version and the model format it reads\n"
-    "\n"
-    "plan/run options:\n"
-    "  --budget SIZE        memory budget (e.g. 64M, 1.5G); compilation fails if the plan needs more\n"
-    "  --include-weights    count the memory-mapped weights against the budget\n"
-    "  --threads N          worker threads (default: the cores this process may run on)\n"
-    "  --cpus LIST          pin thread t to the t-th CPU of LIST (e.g. 0-3,6; thread 0: the caller)\n"
-    "  --spin-us N          how long a waiting thread spins before it sleeps (default 50)\n"
-    "  --priority N         run the threads SCHED_FIFO at priority N (1-99; needs CAP_SYS_NICE)\n"
-    "  --engine E           pool (default) or openmp (the former engine: a barrier per node)\n"
-    "  --lock-memory        mlock the weights, constants and arena (needs RLIMIT_MEMLOCK or CAP_IPC_LOCK)\n"
-    "  --no-prefault        do not read every page of the weights at compile\n"
-    "  --no-huge-pages      do not ask for transparent huge pages for the arena\n"
-    "  --no-warm-up         no warm-up cycle at the end of compile\n"
-    "  --profile P          exact (default, bit-reproducible) or fast\n"
-    "  --level L            force an ISA level (scalar, avx2, ...; default: the best supported)\n"
-    "  --profiling          time every node\n"
-    "  --no-verify          skip the tensor checksums (and the finiteness scan of the weights)\n"
-    "\n"
-    "Each option may be given once. Exit status: 0 a plan, 1 an error, 2 a malformed command line,\n"
-    "3 a cycle that failed the output contract (no plan: the status and reason are printed).\n";
 
 void warn_oversubscription(const SessionOptions& so) {
   const int cores = usable_cores();
@@ -475,6 +436,7 @@ int cmd_run(const std::vector<std::string>& argv) {
   const Args a = parse_command("run", argv);
   const int repeat = a.get_int("repeat", 5);
   const SessionOptions so = session_options(a);
+  if (a.has("viz") && !pictures_available()) throw Error(kNoPicturesMessage);
   for (const char* out : {"json", "viz", "samples"})
     if (a.has(out)) check_output_path(out, a.get(out));
   warn_oversubscription(so);
@@ -499,29 +461,64 @@ int cmd_cpu() {
   return 0;
 }
 
+// The build: version, git revision, compiler, flags, the ISA levels of the kernels compiled in
+// (those this machine runs are marked), the model format and whether pictures are drawn.
+int print_version() {
+  const BuildInfo& b = build_info();
+  std::printf("diffvla %s\nrevision  %s\ncompiler  %s\nflags     %s\nlevels   ", b.version, b.revision, b.compiler,
+              b.flags);
+  const CpuFeatures& f = host_cpu_features();
+  for (int i = 0; i < kLevelCount; ++i) {
+    const Level l = static_cast<Level>(i);
+    bool compiled = false;
+    for (const KernelVariant& v : all_kernel_variants()) compiled = compiled || v.level == l;
+    if (compiled) std::printf(" %s%s", level_name(l), supports_level(f, l) ? "" : " (not on this CPU)");
+  }
+  std::printf("\nmodel format version %u\npictures  %s\n", static_cast<unsigned>(gguf::kFormatVersion),
+              pictures_available() ? "yes (OpenCV)" : "no (built without OpenCV)");
+  return 0;
+}
+
 }  // namespace
 }  // namespace dvr
 
 int main(int argc, char** argv) {
   using namespace dvr;
-  if (argc < 2 || std::string(argv[1]) == "--help" || std::string(argv[1]) == "-h") {
-    std::fputs(kUsage, argc < 2 ? stderr : stdout);
-    return argc < 2 ? 2 : 0;
+  const std::vector<std::string> args(argv + 1, argv + argc);
+  if (args.empty()) {
+    std::fputs(tool_usage().c_str(), stderr);
+    return 2;
   }
-  if (std::string(argv[1]) == "--version") {
-    std::printf("diffvla %s\n", DVR_VERSION);
+  const std::string& cmd = args[0];
+  if (cmd == "--help" || cmd == "-h") {
+    std::fputs(tool_usage().c_str(), stdout);
     return 0;
   }
-  const std::string cmd = argv[1];
-  const std::vector<std::string> rest(argv + 2, argv + argc);
+  if (cmd == "--version") return print_version();
+  if (cmd == "help") {
+    if (args.size() == 1) {
+      std::fputs(tool_usage().c_str(), stdout);
+      return 0;
+    }
+    const CommandSpec* c = args.size() == 2 ? find_command(args[1]) : nullptr;
+    if (!c) {
+      std::fprintf(stderr, "diffvla: help takes one command name%s\n\n%s",
+                   args.size() == 2 ? (" (unknown command '" + args[1] + "')").c_str() : "", tool_usage().c_str());
+      return 2;
+    }
+    std::fputs(command_usage(*c).c_str(), stdout);
+    return 0;
+  }
+  const CommandSpec* spec = find_command(cmd);
+  const std::vector<std::string> rest(args.begin() + 1, args.end());
   for (const std::string& arg : rest) {
-    if (arg == "--help" || arg == "-h") {
-      std::fputs(kUsage, stdout);
+    if (spec && (arg == "--help" || arg == "-h")) {
+      std::fputs(command_usage(*spec).c_str(), stdout);
       return 0;
     }
   }
   try {
-    check_command_line(std::vector<std::string>(argv + 1, argv + argc));
+    check_command_line(args);
     if (cmd == "inspect") return cmd_inspect(rest);
     if (cmd == "plan") return cmd_plan(rest);
     if (cmd == "gen") return cmd_gen(rest);
@@ -529,7 +526,7 @@ int main(int argc, char** argv) {
     if (cmd == "cpu") return cmd_cpu();
     throw UsageError{"unknown command '" + cmd + "'"};
   } catch (const UsageError& e) {
-    std::fprintf(stderr, "diffvla: %s\n\n%s", e.message.c_str(), kUsage);
+    std::fprintf(stderr, "diffvla: %s\n\n%s", e.message.c_str(), spec ? command_usage(*spec).c_str() : tool_usage().c_str());
     return 2;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "diffvla: error: %s\n", e.what());

@@ -13,10 +13,29 @@ namespace dvr {
 
 namespace {
 
-const std::set<std::string> kPlanFlags = {"include-weights", "profiling", "json", "no-verify",
-                                          "lock-memory", "no-prefault", "no-huge-pages", "no-warm-up"};
-const std::set<std::string> kPlanOptions = {"budget", "threads", "profile", "level", "cpus", "spin-us", "priority",
-                                            "engine"};
+// The session options of plan and run.
+const std::vector<OptionSpec> kSessionOptions = {
+    {"budget", "SIZE", "memory budget (e.g. 64M, 1.5G); compilation fails if the plan needs more"},
+    {"include-weights", "", "count the memory-mapped weights against the budget"},
+    {"threads", "N", "worker threads (default: the cores this process may run on)"},
+    {"cpus", "LIST", "pin thread t to the t-th CPU of LIST (e.g. 0-3,6; thread 0: the caller)"},
+    {"spin-us", "N", "how long a waiting thread spins before it sleeps (default 50)"},
+    {"priority", "N", "run the threads SCHED_FIFO at priority N (1-99; needs CAP_SYS_NICE)"},
+    {"engine", "E", "pool (default) or openmp (the former engine: a barrier per node)"},
+    {"lock-memory", "", "mlock the weights, constants and arena (needs RLIMIT_MEMLOCK or CAP_IPC_LOCK)"},
+    {"no-prefault", "", "do not read every page of the weights at compile"},
+    {"no-huge-pages", "", "do not ask for transparent huge pages for the arena"},
+    {"no-warm-up", "", "no warm-up cycle at the end of compile"},
+    {"profile", "P", "exact (default, bit-reproducible) or fast"},
+    {"level", "L", "force an ISA level (scalar, avx2, ...; default: the best supported)"},
+    {"profiling", "", "time every node"},
+    {"no-verify", "", "skip the tensor checksums (and the finiteness scan of the weights)"},
+};
+
+std::vector<OptionSpec> with_session_options(std::vector<OptionSpec> own) {
+  own.insert(own.end(), kSessionOptions.begin(), kSessionOptions.end());
+  return own;
+}
 
 // A decimal number (digits, optionally a point and more digits) then an optional unit: B, K/KB/KiB,
 // M/MB/MiB, G/GB/GiB (all binary). Refuses signs, hex, exponents and spaces.
@@ -37,22 +56,87 @@ bool parse_budget(const std::string& text, uint64_t* out) {
 
 }  // namespace
 
-Args parse_command(const std::string& cmd, const std::vector<std::string>& rest) {
-  if (cmd == "inspect") return Args(rest, {"no-verify"}, {});
-  if (cmd == "plan") return Args(rest, kPlanFlags, kPlanOptions);
-  if (cmd == "run") {
-    std::set<std::string> options = kPlanOptions;
-    options.insert({"model", "repeat", "json", "scene", "viz", "vla", "vla-every", "vla-threads",
-                    "staleness", "cycle-ms", "samples", "deadline-ms"});
-    std::set<std::string> flags = kPlanFlags;
-    flags.erase("json");  // run --json takes a file
-    flags.insert("scene-mask");
-    flags.insert("stop-at-deadline");
-    return Args(rest, flags, options);
+const std::vector<CommandSpec>& command_specs() {
+  static const std::vector<CommandSpec> specs = {
+      {"inspect", "inspect FILE [--no-verify]", "metadata, tensors, sizes and checksum status of a model file",
+       {{"no-verify", "", "list the tensors without verifying their checksums and values"}}},
+      {"plan", "plan FILE [options]", "compile the plan and print it (per node and totals)",
+       with_session_options({{"json", "", "print the plan as JSON instead of a table"}})},
+      {"run", "run --model FILE [options]", "compile, run and print results and timings",
+       with_session_options({
+           {"model", "FILE", "the model file (a DiffVLA++ model or a synthetic one from gen)"},
+           {"scene", "DIR", "the scene to plan from (DiffVLA++ models; docs/SCENE_FORMAT.md)"},
+           {"scene-mask", "", "use the scene's drivable mask"},
+           {"repeat", "N", "runs to time after a warm-up (default 5)"},
+           {"json", "OUT", "write the result as JSON"},
+           {"samples", "OUT.csv", "write every timed cycle's total and per-stage times (ms)"},
+           {"viz", "OUT.png", "BEV with the candidates and the camera view with the trajectory"},
+           {"vla", "MODE", "VLA branch: every (default when the file has it), async or off"},
+           {"vla-every", "N", "async: start a VLA pass at most every N cycles (default 4)"},
+           {"vla-threads", "N", "async: threads of the VLA pass (default half of --threads)"},
+           {"staleness", "MS", "async: ignore VLA results older than MS (default 2000)"},
+           {"cycle-ms", "MS", "async: pace the --repeat cycles MS apart (default 100)"},
+           {"deadline-ms", "MS", "a per-cycle deadline: overruns are reported (stage, node, ms)"},
+           {"stop-at-deadline", "", "stop a cycle at its deadline: it fails (exit 3), no plan"},
+       })},
+      {"gen", "gen --config NAME --out FILE", "write a synthetic model file (--seed N; --list shows configs)",
+       {{"config", "NAME", "the configuration (see --list)"},
+        {"out", "FILE", "the model file to write"},
+        {"seed", "N", "the seed of the weights (default 1)"},
+        {"list", "", "list the configurations"}}},
+      {"cpu", "cpu", "CPU features and the ISA levels this machine can run", {}},
+  };
+  return specs;
+}
+
+const CommandSpec* find_command(const std::string& name) {
+  for (const CommandSpec& c : command_specs())
+    if (name == c.name) return &c;
+  return nullptr;
+}
+
+namespace {
+
+const char* kExitStatus =
+    "Each option may be given once, as --name VALUE or --name=VALUE. Exit status: 0 a plan, 1 an error,\n"
+    "2 a malformed command line, 3 a cycle that failed the output contract (no plan: the status and\n"
+    "reason are printed).\n";
+
+}  // namespace
+
+std::string command_usage(const CommandSpec& c) {
+  std::string out = std::string("usage: diffvla ") + c.synopsis + "\n  " + c.summary + "\n";
+  if (!c.options.empty()) out += "\noptions:\n";
+  for (const OptionSpec& o : c.options) {
+    std::string left = std::string("  --") + o.name + (*o.value ? std::string(" ") + o.value : "");
+    if (left.size() < 24) left.resize(24, ' ');
+    else left += "  ";
+    out += left + o.help + "\n";
   }
-  if (cmd == "gen") return Args(rest, {"list"}, {"config", "out", "seed"});
-  if (cmd == "cpu") return Args(rest, {}, {});
-  throw UsageError{"unknown command '" + cmd + "'"};
+  return out + "\n" + kExitStatus;
+}
+
+std::string tool_usage() {
+  std::string out = "usage: diffvla <command> [options]\n\ncommands:\n";
+  auto line = [&](const std::string& left, const std::string& help) {
+    std::string l = "  " + left;
+    if (l.size() < 36) l.resize(36, ' ');
+    else l += "  ";
+    out += l + help + "\n";
+  };
+  for (const CommandSpec& c : command_specs()) line(c.synopsis, c.summary);
+  line("help [COMMAND]", "this text, or the usage of COMMAND");
+  line("--version", "version, git revision, compiler, flags, ISA levels compiled in");
+  out += "\n`diffvla <command> --help` (or -h) lists every option of the command.\n";
+  return out + kExitStatus;
+}
+
+Args parse_command(const std::string& cmd, const std::vector<std::string>& rest) {
+  const CommandSpec* c = find_command(cmd);
+  if (!c) throw UsageError{"unknown command '" + cmd + "'"};
+  std::set<std::string> flags, options;
+  for (const OptionSpec& o : c->options) (*o.value ? options : flags).insert(o.name);
+  return Args(rest, flags, options);
 }
 
 int usable_cores() { return std::max<int>(1, static_cast<int>(usable_cpus().size())); }

@@ -10,7 +10,35 @@
 
 namespace dvr {
 
-// The commands: inspect, plan, run, gen, cpu. Throws UsageError for any other.
+// One option of a command: --name, the placeholder of its value (empty for a flag, which takes
+// none) and its line of help.
+struct OptionSpec {
+  const char* name;
+  const char* value;
+  const char* help;
+};
+
+// A command: its name, the synopsis and summary of its usage and every option it accepts. The
+// parser (parse_command) and the usage text (command_usage) are both made from this table.
+struct CommandSpec {
+  const char* name;
+  const char* synopsis;
+  const char* summary;
+  std::vector<OptionSpec> options;
+};
+
+// The commands: inspect, plan, run, gen, cpu.
+const std::vector<CommandSpec>& command_specs();
+// The command named `name`, or nullptr.
+const CommandSpec* find_command(const std::string& name);
+
+// The usage of one command: its synopsis, summary and every option it accepts.
+std::string command_usage(const CommandSpec& command);
+// The usage of the tool: the commands, --help, help, --version and the exit status.
+std::string tool_usage();
+
+// Parses the options of `command` (command_specs()). Throws UsageError for an unknown command or
+// an option the command does not accept.
 Args parse_command(const std::string& command, const std::vector<std::string>& rest);
 
 // plan / run: the session options (--budget, --include-weights, --threads, --profile, --level,

@@ -144,6 +144,22 @@ check(st.get("status", {}).get("code") == "deadline_exceeded" and st.get("chosen
       f"stop at deadline: failed status, no plan: {st.get('status')}")
 check("deadline" in st.get("status", {}).get("reason", ""), "stop at deadline: the reason says so")
 
+# The picture: a PNG where the build has OpenCV (--version says), else a one-line refusal before
+# any work.
+pictures = "pictures  yes" in subprocess.run([DIFFVLA, "--version"], capture_output=True,
+                                              text=True).stdout
+viz = os.path.join(WORK, "viz.png")
+if os.path.exists(viz):
+    os.remove(viz)
+if pictures:
+    run("--vla", "off", "--repeat", "1", "--viz", viz)
+    check(os.path.exists(viz) and open(viz, "rb").read(8) == b"\x89PNG\r\n\x1a\n", "--viz writes a PNG")
+else:
+    print("skip: --viz writes no picture in a build without OpenCV; checking the refusal instead")
+    p = run("--vla", "off", "--repeat", "1", "--viz", viz, expect=1)
+    check(p.stderr.strip() == "diffvla: error: this build has no OpenCV: pictures are not available"
+          and "plan " not in p.stdout and not os.path.exists(viz), f"--viz refused: {p.stderr[:200]}")
+
 # Bad options: usage errors (exit 2) naming the option.
 for args, needle in [(["--vla", "sometimes"], "--vla must be"),
                      (["--vla-every", "3"], "need --vla async"),
