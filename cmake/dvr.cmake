@@ -84,6 +84,12 @@ macro(dvr_find_dependencies)
       target_link_libraries(dvr_opencv INTERFACE ${DVR_OPENCV_${_m}})
     endforeach()
     target_compile_definitions(dvr_opencv INTERFACE DVR_WITH_OPENCV=1)
+    # What the pictures use: drawing (imgproc) only; the picture file is written with libpng /
+    # libjpeg, so diffvla never loads imgcodecs and its dependency closure.
+    add_library(dvr_opencv_draw INTERFACE)
+    target_include_directories(dvr_opencv_draw SYSTEM INTERFACE ${DVR_OPENCV_INCLUDE})
+    target_link_libraries(dvr_opencv_draw INTERFACE ${DVR_OPENCV_imgproc} ${DVR_OPENCV_core})
+    target_compile_definitions(dvr_opencv_draw INTERFACE DVR_WITH_OPENCV=1)
   else()
     message(STATUS "OpenCV: not used (DVR_WITH_OPENCV=OFF): no pictures (--viz); the tests that "
                    "need OpenCV are not built")

@@ -28,12 +28,13 @@ add_library(dvr_scene STATIC scene.cpp)
 dvr_project_target(dvr_scene)
 target_link_libraries(dvr_scene PUBLIC dvr_runtime PRIVATE PNG::PNG JPEG::JPEG)
 
-# ... and pictures (drawing with OpenCV; without it write_visualization refuses).
+# ... and pictures (drawn with OpenCV core/imgproc, written with libpng / libjpeg; without OpenCV
+# write_visualization refuses).
 add_library(dvr_viz STATIC viz.cpp)
 dvr_project_target(dvr_viz)
 target_link_libraries(dvr_viz PUBLIC dvr_scene)
 if(DVR_WITH_OPENCV)
-  target_link_libraries(dvr_viz PRIVATE dvr_opencv)
+  target_link_libraries(dvr_viz PRIVATE dvr_opencv_draw PNG::PNG JPEG::JPEG)
 endif()
 
 add_library(dvr_cli_options STATIC cli/args.cpp cli/options.cpp)

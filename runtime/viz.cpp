@@ -7,8 +7,16 @@
 #include "kernels/core/error.h"
 
 #if DVR_WITH_OPENCV
+#include <jpeglib.h>
+#include <png.h>
+
+#include <cctype>
+#include <cerrno>
+#include <csetjmp>
+#include <cstring>
+#include <vector>
+
 #include <opencv2/core.hpp>
-#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include "runtime/planning_result.h"
@@ -165,6 +173,105 @@ void draw_camera(cv::Mat& panel, const Session& s, const Scene& scene, const Pla
               cv::FONT_HERSHEY_SIMPLEX, 0.42, cv::Scalar(230, 230, 230), 1, cv::LINE_AA);
 }
 
+// The picture file, written with libpng (.png) or libjpeg (.jpg, .jpeg; quality 95) from BGR rows;
+// OpenCV only draws. A library error comes back through longjmp to the writer that started it
+// (which holds no C++ object with a destructor) with its message in `message`.
+struct WriteError {
+  char message[JMSG_LENGTH_MAX > 256 ? JMSG_LENGTH_MAX : 256] = {};
+};
+
+void png_write_error(png_structp png, png_const_charp msg) {
+  WriteError* e = static_cast<WriteError*>(png_get_error_ptr(png));
+  std::snprintf(e->message, sizeof e->message, "%s", msg);
+  png_longjmp(png, 1);
+}
+void png_write_warning(png_structp, png_const_charp) {}
+
+bool write_png(std::FILE* f, const std::vector<uint8_t*>& rows, int w, int h, WriteError* error) {
+  png_structp png = png_create_write_struct(PNG_LIBPNG_VER_STRING, error, png_write_error, png_write_warning);
+  if (!png) return false;
+  png_infop info = png_create_info_struct(png);
+  if (!info) {
+    png_destroy_write_struct(&png, nullptr);
+    return false;
+  }
+  if (setjmp(png_jmpbuf(png))) {
+    png_destroy_write_struct(&png, &info);
+    return false;
+  }
+  png_init_io(png, f);
+  png_set_IHDR(png, info, static_cast<png_uint_32>(w), static_cast<png_uint_32>(h), 8, PNG_COLOR_TYPE_RGB,
+               PNG_INTERLACE_NONE, PNG_COMPRESSION_TYPE_DEFAULT, PNG_FILTER_TYPE_DEFAULT);
+  png_write_info(png, info);
+  png_set_bgr(png);
+  png_write_image(png, const_cast<png_bytepp>(rows.data()));
+  png_write_end(png, nullptr);
+  png_destroy_write_struct(&png, &info);
+  return true;
+}
+
+struct JpegWriteErrorManager {
+  jpeg_error_mgr pub;
+  std::jmp_buf jump;
+  WriteError* error = nullptr;
+};
+
+void jpeg_write_error(j_common_ptr c) {
+  JpegWriteErrorManager* e = reinterpret_cast<JpegWriteErrorManager*>(c->err);
+  char msg[JMSG_LENGTH_MAX] = {};
+  (*c->err->format_message)(c, msg);
+  std::snprintf(e->error->message, sizeof e->error->message, "%s", msg);
+  std::longjmp(e->jump, 1);
+}
+void jpeg_write_message(j_common_ptr, int) {}
+
+bool write_jpeg(std::FILE* f, const std::vector<uint8_t*>& rows, int w, int h, WriteError* error) {
+  jpeg_compress_struct c;
+  JpegWriteErrorManager jerr;
+  c.err = jpeg_std_error(&jerr.pub);
+  jerr.pub.error_exit = jpeg_write_error;
+  jerr.pub.emit_message = jpeg_write_message;
+  jerr.error = error;
+  if (setjmp(jerr.jump)) {
+    jpeg_destroy_compress(&c);
+    return false;
+  }
+  jpeg_create_compress(&c);
+  jpeg_stdio_dest(&c, f);
+  c.image_width = static_cast<JDIMENSION>(w);
+  c.image_height = static_cast<JDIMENSION>(h);
+  c.input_components = 3;
+  c.in_color_space = JCS_EXT_BGR;
+  jpeg_set_defaults(&c);
+  jpeg_set_quality(&c, 95, TRUE);
+  jpeg_start_compress(&c, TRUE);
+  for (int y = 0; y < h; ++y) {
+    JSAMPROW r[1] = {rows[static_cast<size_t>(y)]};
+    jpeg_write_scanlines(&c, r, 1);
+  }
+  jpeg_finish_compress(&c);
+  jpeg_destroy_compress(&c);
+  return true;
+}
+
+void write_picture(const std::string& path, cv::Mat& bgr) {
+  std::string ext = path.substr(std::min(path.size(), path.rfind('.')));
+  for (char& ch : ext) ch = static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
+  const bool png = ext == ".png";
+  if (!png && ext != ".jpg" && ext != ".jpeg") throw Error("cannot write " + path + ": not a .png, .jpg or .jpeg name");
+  std::vector<uint8_t*> rows(static_cast<size_t>(bgr.rows));
+  for (int y = 0; y < bgr.rows; ++y) rows[static_cast<size_t>(y)] = bgr.ptr<uint8_t>(y);
+  std::FILE* f = std::fopen(path.c_str(), "wb");
+  if (!f) throw Error("cannot write " + path + " (" + std::strerror(errno) + ")");
+  WriteError error;
+  const bool ok = png ? write_png(f, rows, bgr.cols, bgr.rows, &error) : write_jpeg(f, rows, bgr.cols, bgr.rows, &error);
+  const bool closed = std::fclose(f) == 0;
+  if (!ok || !closed) {
+    std::remove(path.c_str());
+    throw Error("cannot write " + path + (error.message[0] ? std::string(" (") + error.message + ")" : std::string()));
+  }
+}
+
 }  // namespace
 
 void write_visualization(const std::string& path, const Session& s, const Scene& scene, const PlanningResult& r) {
@@ -173,7 +280,7 @@ void write_visualization(const std::string& path, const Session& s, const Scene&
   cv::Mat cam = canvas(cv::Rect(kPanel, 0, kPanel, kPanel));
   draw_bev(bev, s, r);
   draw_camera(cam, s, scene, r);
-  if (!cv::imwrite(path, canvas)) throw Error("cannot write " + path);
+  write_picture(path, canvas);
 }
 
 bool pictures_available() { return true; }
