@@ -885,7 +885,8 @@ bool png_decode(const std::string& bytes, int64_t width, int64_t height, uint8_t
   if ((colour & PNG_COLOR_MASK_COLOR) == 0) png_set_gray_to_rgb(png);
   if (colour & PNG_COLOR_MASK_ALPHA) png_set_strip_alpha(png);
   png_read_update_info(png, info);
-  if (png_get_rowbytes(png, info) != static_cast<size_t>(width) * 3) png_error(png, "the decoder does not give RGB rows");
+  if (png_get_rowbytes(png, info) != static_cast<size_t>(width) * 3)
+    png_error(png, "the decoder does not give RGB rows");
   for (int64_t y = 0; y < height; ++y) {
     png_read_row(png, row, nullptr);
     take(ctx, y, row);

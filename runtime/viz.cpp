@@ -264,7 +264,8 @@ void write_picture(const std::string& path, cv::Mat& bgr) {
   std::FILE* f = std::fopen(path.c_str(), "wb");
   if (!f) throw Error("cannot write " + path + " (" + std::strerror(errno) + ")");
   WriteError error;
-  const bool ok = png ? write_png(f, rows, bgr.cols, bgr.rows, &error) : write_jpeg(f, rows, bgr.cols, bgr.rows, &error);
+  const bool ok =
+      png ? write_png(f, rows, bgr.cols, bgr.rows, &error) : write_jpeg(f, rows, bgr.cols, bgr.rows, &error);
   const bool closed = std::fclose(f) == 0;
   if (!ok || !closed) {
     std::remove(path.c_str());

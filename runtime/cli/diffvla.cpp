@@ -526,7 +526,8 @@ int main(int argc, char** argv) {
     if (cmd == "cpu") return cmd_cpu();
     throw UsageError{"unknown command '" + cmd + "'"};
   } catch (const UsageError& e) {
-    std::fprintf(stderr, "diffvla: %s\n\n%s", e.message.c_str(), spec ? command_usage(*spec).c_str() : tool_usage().c_str());
+    const std::string usage = spec ? command_usage(*spec) : tool_usage();
+    std::fprintf(stderr, "diffvla: %s\n\n%s", e.message.c_str(), usage.c_str());
     return 2;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "diffvla: error: %s\n", e.what());

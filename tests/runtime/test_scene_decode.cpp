@@ -3,6 +3,7 @@
 // reader accepts, and flat JPEG images written with libjpeg's encoder whose colour must come back
 // exactly. The comparison with OpenCV's decoder is test_scene's (built with OpenCV).
 #include <gtest/gtest.h>
+#include <jpeglib.h>
 #include <unistd.h>
 
 #include <cstdint>
@@ -12,8 +13,6 @@
 #include <fstream>
 #include <string>
 #include <vector>
-
-#include <jpeglib.h>
 
 #include "kernels/core/error.h"
 #include "runtime/scene.h"
@@ -104,7 +103,8 @@ std::string make_png(int w, int h, int colour, const std::vector<uint8_t>& sampl
     const bool sub = y % 2 == 1;
     raw.push_back(sub ? 1 : 0);
     for (size_t i = 0; i < stride; ++i)
-      raw.push_back(static_cast<char>(sub && i >= static_cast<size_t>(ch) ? row[i] - row[i - ch] : row[i]));
+      raw.push_back(
+          static_cast<char>(sub && i >= static_cast<size_t>(ch) ? row[i] - row[i - ch] : row[i]));
   }
   chunk(&png, "IDAT", zlib_stored(raw));
   chunk(&png, "IEND", "");
@@ -115,7 +115,8 @@ constexpr int kW = 13, kH = 7;
 
 std::vector<uint8_t> samples(int ch, uint32_t seed) {
   std::vector<uint8_t> s(static_cast<size_t>(kW * kH * ch));
-  for (size_t i = 0; i < s.size(); ++i) s[i] = static_cast<uint8_t>((i * 37 + seed * 101 + (i >> 3)) & 0xFF);
+  for (size_t i = 0; i < s.size(); ++i)
+    s[i] = static_cast<uint8_t>((i * 37 + seed * 101 + (i >> 3)) & 0xFF);
   return s;
 }
 
@@ -158,7 +159,8 @@ TEST(SceneDecode, PngPaletteIsExpanded) {
   TempDir dir;
   std::string palette;
   for (int i = 0; i < 20; ++i)
-    palette += std::string{static_cast<char>(i * 12), static_cast<char>(255 - i), static_cast<char>(i * 7 + 3)};
+    palette += std::string{static_cast<char>(i * 12), static_cast<char>(255 - i),
+                           static_cast<char>(i * 7 + 3)};
   std::vector<uint8_t> idx(static_cast<size_t>(kW * kH));
   for (size_t i = 0; i < idx.size(); ++i) idx[i] = static_cast<uint8_t>((i * 7) % 20);
   // Sub filtering of indices is still byte-wise: make_png applies it to the index bytes.
@@ -167,7 +169,8 @@ TEST(SceneDecode, PngPaletteIsExpanded) {
   ASSERT_EQ(img.pixels.size(), idx.size() * 3);
   for (size_t i = 0; i < idx.size(); ++i)
     for (size_t c = 0; c < 3; ++c)
-      ASSERT_EQ(img.pixels[3 * i + c], static_cast<uint8_t>(palette[3 * idx[i] + c])) << "pixel " << i;
+      ASSERT_EQ(img.pixels[3 * i + c], static_cast<uint8_t>(palette[3 * idx[i] + c]))
+          << "pixel " << i;
 }
 
 TEST(SceneDecode, MaskFromTheFirstChannel) {
@@ -187,7 +190,8 @@ TEST(SceneDecode, MaskFromTheFirstChannel) {
     EXPECT_EQ(m.width, kW);
     EXPECT_EQ(m.height, kH);
     ASSERT_EQ(m.pixels.size(), g.size()) << name;
-    for (size_t i = 0; i < g.size(); ++i) ASSERT_EQ(m.pixels[i], g[i] > 127 ? 1 : 0) << name << " pixel " << i;
+    for (size_t i = 0; i < g.size(); ++i)
+      ASSERT_EQ(m.pixels[i], g[i] > 127 ? 1 : 0) << name << " pixel " << i;
   }
 }
 
@@ -224,7 +228,8 @@ TEST(SceneDecode, JpegFlatGreyExact) {
   TempDir dir;
   for (int comps : {1, 3})
     for (int v : {0, 37, 128, 200, 255}) {
-      const std::string name = dir.file("f" + std::to_string(comps) + "_" + std::to_string(v) + ".jpg");
+      const std::string name =
+          dir.file("f" + std::to_string(comps) + "_" + std::to_string(v) + ".jpg");
       write_file(name, flat_jpeg(21, 10, comps, static_cast<uint8_t>(v)));
       const SceneImage img = read_scene_image(name, SceneImageKind::camera, 21, 10);
       ASSERT_EQ(img.pixels.size(), static_cast<size_t>(21 * 10 * 3));
@@ -245,6 +250,25 @@ TEST(SceneDecode, ErrorsNameTheFile) {
     EXPECT_NE(std::string(e.what()).find("bad.png"), std::string::npos) << e.what();
     EXPECT_EQ(std::string(e.what()).find('\n'), std::string::npos) << e.what();
   }
+}
+
+// A file whose structure passes the checks but that libjpeg refuses (a component's quantisation
+// table is never defined): the library's error comes back as a one-line dvr::Error.
+TEST(SceneDecode, LibraryErrorBecomesError) {
+  TempDir dir;
+  std::string jpg = flat_jpeg(16, 8, 3, 90);
+  const size_t sof = jpg.find("\xFF\xC0");
+  ASSERT_NE(sof, std::string::npos);
+  jpg[sof + 12] = 3;  // the first component's Tq
+  write_file(dir.file("q.jpg"), jpg);
+  std::string msg;
+  try {
+    read_scene_image(dir.file("q.jpg"), SceneImageKind::camera, 16, 8);
+  } catch (const Error& e) {
+    msg = e.what();
+  }
+  EXPECT_NE(msg.find("q.jpg: cannot decode the image (libjpeg: "), std::string::npos) << msg;
+  EXPECT_EQ(msg.find('\n'), std::string::npos) << msg;
 }
 
 }  // namespace
