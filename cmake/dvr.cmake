@@ -54,8 +54,20 @@ macro(dvr_find_dependencies)
 
   if(NOT DVR_KERNELS_ONLY)
   # Scene images are decoded with libpng and libjpeg(-turbo) directly (runtime/scene.cpp).
-  find_package(PNG REQUIRED)
-  find_package(JPEG REQUIRED)
+  find_package(PNG)
+  find_package(JPEG)
+  if(NOT PNG_FOUND OR NOT JPEG_FOUND)
+    if(CMAKE_CROSSCOMPILING AND DEFINED DVR_SYSROOT)
+      message(FATAL_ERROR "libpng or libjpeg (headers and libraries) not found in the sysroot "
+                          "${DVR_SYSROOT}: a sysroot made before they were added lacks them; run "
+                          "scripts/arm64_sysroot.sh again")
+    endif()
+    message(FATAL_ERROR "libpng or libjpeg not found: install libpng-dev and libjpeg62-turbo-dev")
+  endif()
+  # jconfig.h lives in the multiarch directory (usr/include/<triplet>), which a cross compiler does
+  # not search inside the sysroot; natively it is an implicit directory and adds no flag.
+  find_path(DVR_JPEG_CONFIG_INCLUDE jconfig.h PATH_SUFFIXES ${CMAKE_LIBRARY_ARCHITECTURE} REQUIRED)
+  set_property(TARGET JPEG::JPEG APPEND PROPERTY INTERFACE_INCLUDE_DIRECTORIES ${DVR_JPEG_CONFIG_INCLUDE})
 
   # OpenCV draws the pictures of `diffvla run --viz` (runtime/viz.cpp) and nothing else; several
   # tests use it to make and check images. DVR_WITH_OPENCV defaults to whether it is found.
