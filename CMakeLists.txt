@@ -19,6 +19,11 @@ option(DVR_WITH_ONEDNN "Link oneDNN for the fast profile and side-by-side benchm
 option(DVR_BUILD_FUZZERS "Build the libFuzzer targets (clang only)" OFF)
 # Kernels and their tests only: needs nothing but the compiler, OpenMP and GoogleTest's sources.
 option(DVR_KERNELS_ONLY "Build only kernels/ and the kernel tests" OFF)
+# Fully static executables (-static): a deployable binary with no shared-library closure. Libraries
+# are then looked up as archives first, and no shared library is built.
+option(DVR_STATIC_EXECUTABLES "Link the executables fully static" OFF)
+# The C API examples (examples/), built against the package targets of this build.
+option(DVR_BUILD_EXAMPLES "Build the C API examples" OFF)
 if(DVR_KERNELS_ONLY)
   set(DVR_WITH_ONEDNN OFF)
   set(DVR_BUILD_BENCH OFF)
@@ -29,6 +34,10 @@ if(DVR_BUILD_FUZZERS AND NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
   message(FATAL_ERROR "DVR_BUILD_FUZZERS needs clang (libFuzzer); configure with the x86-asan preset")
 endif()
 dvr_detect_target_arch()
+if(DVR_STATIC_EXECUTABLES)
+  set(CMAKE_FIND_LIBRARY_SUFFIXES .a .so)
+  add_link_options("$<$<STREQUAL:$<TARGET_PROPERTY:TYPE>,EXECUTABLE>:-static>")
+endif()
 dvr_find_dependencies()
 
 add_subdirectory(kernels)
@@ -41,6 +50,13 @@ if(NOT DVR_KERNELS_ONLY)
   add_subdirectory(weights)
   add_subdirectory(graph)
   add_subdirectory(runtime)
+  include(cmake/package.cmake)
+  if(DVR_BUILD_EXAMPLES)
+    add_subdirectory(examples)
+  endif()
+  if(DVR_STATIC_EXECUTABLES)
+    dvr_write_deploy_list()
+  endif()
 endif()
 
 if(DVR_BUILD_TESTS)
