@@ -1,9 +1,11 @@
 #!/usr/bin/env bash
 # Runs every test of the project: installs the dependencies, builds the x86-release preset
 # natively and the aarch64-release preset cross, and runs both test suites (aarch64 under
-# qemu-aarch64); then builds the x86-asan preset (clang, AddressSanitizer + UndefinedBehavior-
-# Sanitizer), runs each libFuzzer target for a bounded time and the whole test suite under the
-# sanitizers. Prints the time of each phase and exits non-zero if anything failed.
+# qemu-aarch64); installs both builds and builds and runs the C API examples against each install
+# (scripts/test_install.sh), builds the fully static aarch64-deploy artefact and runs it under
+# qemu-aarch64 without a sysroot; then builds the x86-asan preset (clang, AddressSanitizer +
+# UndefinedBehaviorSanitizer), runs each libFuzzer target for a bounded time and the whole test
+# suite under the sanitizers. Prints the time of each phase and exits non-zero if anything failed.
 #
 # Usage: scripts/test.sh [--skip-deps] [--quick]
 #   --skip-deps  do not run scripts/install_deps.sh (packages and the sysroot are already there)
@@ -57,6 +59,15 @@ phase() {
   return $rc
 }
 
+# phase_ok NAME: the phase NAME ran and passed.
+phase_ok() {
+  local i
+  for i in "${!phase_names[@]}"; do
+    [[ ${phase_names[$i]} == "$1" && ${phase_results[$i]} == ok ]] && return 0
+  done
+  return 1
+}
+
 skipped() {
   phase_names+=("$1")
   phase_seconds+=(0)
@@ -90,6 +101,26 @@ build_and_test() {
     phase "test $preset" run_tests "$preset"
   else
     skipped "test $preset" "the build failed"
+  fi
+}
+
+# The installed package's consumers (scripts/test_install.sh): the examples against an x86 and an
+# aarch64 install, then the fully static aarch64 artefact (the aarch64-deploy preset) under qemu
+# without a sysroot. Each needs the x86 step's outputs.
+install_and_deploy() {
+  if ! phase_ok "build x86-release" || ! phase_ok "build aarch64-release"; then
+    skipped "install, examples, deploy" "a build failed"
+    return
+  fi
+  phase "install, examples x86" scripts/test_install.sh host || {
+    skipped "install, examples aarch64" "the x86 step failed"
+    return
+  }
+  phase "install, examples aarch64" scripts/test_install.sh aarch64
+  if phase "build aarch64-deploy" configure_and_build aarch64-deploy; then
+    phase "test aarch64-deploy" scripts/test_install.sh deploy
+  else
+    skipped "test aarch64-deploy" "the build failed"
   fi
 }
 
@@ -140,6 +171,7 @@ if [[ $deps_ok -eq 1 ]]; then
   # compile; its fuzz runs come before its test suite because a crash there shows in seconds.
   build_and_test x86-release
   build_and_test aarch64-release
+  install_and_deploy
   if [[ $quick -eq 1 ]]; then
     skipped "build x86-asan" "--quick"
     skipped "fuzz, test x86-asan" "--quick"
