@@ -17,12 +17,12 @@
 
 #define MAX_CAMERAS 16
 
-/* Speed, acceleration, yaw rate, driving command one-hot, ... (docs/SCENE_FORMAT.md): any fixed
- * finite values serve. */
-static const float kEgoStatus[32] = {4.5f, 0.0f, 0.25f, 0.0f,  0.0f,   1.0f, 0.0f, 0.0f,
-                                     0.0f, 0.0f, 0.5f,  -0.5f, 0.125f, 0.0f, 1.0f, 0.0f,
-                                     0.0f, 2.0f, 0.0f,  0.75f, 0.0f,   0.0f, 0.0f, 0.0f,
-                                     1.0f, 0.0f, 0.0f,  0.0f,  0.25f,  0.0f, 0.0f, -0.25f};
+/* For t, t - 1, t - 2 and t - 3: the driving command one-hot (left, straight, right, unknown), vx,
+ * vy (m/s) and ax, ay (m/s^2) (docs/SCENE_FORMAT.md): straight ahead at about 6.5 m/s. */
+static const float kEgoStatus[32] = {0.0f, 1.0f, 0.0f, 0.0f, 6.5f,   0.125f,  0.25f, -0.0625f,
+                                     0.0f, 1.0f, 0.0f, 0.0f, 6.375f, 0.125f,  0.25f, -0.0625f,
+                                     0.0f, 1.0f, 0.0f, 0.0f, 6.25f,  0.0625f, 0.5f,  0.0f,
+                                     0.0f, 1.0f, 0.0f, 0.0f, 6.0f,   0.0f,    0.5f,  0.0f};
 
 static uint32_t bits_of(float f) {
   uint32_t u;

@@ -1,29 +1,28 @@
-// plan_cycle (C++17): the same cycle as plan_cycle.c, with the same output, from C++.
+// plan_cycle (C++17): the same cycle as plan_cycle.c, with the same output, through the C++
+// wrapper (diffvla.hpp).
 //
 // Opens the model file given on the command line, compiles it (exact profile, two threads), binds
 // a fixed byte pattern to every camera input and fixed values to ego_status, runs one cycle and
 // prints the result with every float as the hex bits of its IEEE value. Exit status: 0 when the
 // cycle produced a plan, 1 otherwise. Built by examples/CMakeLists.txt (find_package(diffvla)).
-#include <diffvla/diffvla.h>
-
 #include <array>
 #include <cinttypes>
 #include <cstdint>
 #include <cstdio>
 #include <cstring>
-#include <memory>
+#include <diffvla/diffvla.hpp>
 #include <stdexcept>
 #include <string>
 #include <vector>
 
 namespace {
 
-// Speed, acceleration, yaw rate, driving command one-hot, ... (docs/SCENE_FORMAT.md): the values of
-// plan_cycle.c.
-const std::array<float, 32> kEgoStatus = {4.5f, 0.0f, 0.25f, 0.0f,  0.0f,   1.0f, 0.0f, 0.0f,
-                                          0.0f, 0.0f, 0.5f,  -0.5f, 0.125f, 0.0f, 1.0f, 0.0f,
-                                          0.0f, 2.0f, 0.0f,  0.75f, 0.0f,   0.0f, 0.0f, 0.0f,
-                                          1.0f, 0.0f, 0.0f,  0.0f,  0.25f,  0.0f, 0.0f, -0.25f};
+// For t, t - 1, t - 2 and t - 3: the driving command one-hot (left, straight, right, unknown), vx,
+// vy (m/s) and ax, ay (m/s^2) (docs/SCENE_FORMAT.md): the values of plan_cycle.c.
+const std::array<float, 32> kEgoStatus = {0.0f, 1.0f, 0.0f, 0.0f, 6.5f,   0.125f,  0.25f, -0.0625f,
+                                          0.0f, 1.0f, 0.0f, 0.0f, 6.375f, 0.125f,  0.25f, -0.0625f,
+                                          0.0f, 1.0f, 0.0f, 0.0f, 6.25f,  0.0625f, 0.5f,  0.0f,
+                                          0.0f, 1.0f, 0.0f, 0.0f, 6.0f,   0.0f,    0.5f,  0.0f};
 
 uint32_t bits_of(float f) {
   uint32_t u;
@@ -31,35 +30,18 @@ uint32_t bits_of(float f) {
   return u;
 }
 
-// Throws with the call's name and the library's message when a call fails.
-void check(dvr_status s, const char* what) {
-  if (s != DVR_OK)
-    throw std::runtime_error(std::string(what) + " failed: " + dvr_status_name(s) + ": " +
-                             dvr_last_error());
-}
-
-struct Closer {
-  void operator()(dvr_planner* p) const { dvr_close(p); }
-};
-using Planner = std::unique_ptr<dvr_planner, Closer>;
-
 int run(const char* path) {
-  dvr_planner* raw = nullptr;
-  check(dvr_open_file(path, 1, DVR_API_VERSION, &raw), "dvr_open_file");
-  Planner planner(raw);
-
-  dvr_options options;
-  dvr_options_init(&options);
+  dvr::api::Planner planner;
+  planner.open(path);
+  dvr_options options = dvr::api::default_options();
   options.threads = 2;
-  check(dvr_compile(planner.get(), &options), "dvr_compile");
+  planner.compile(options);
 
-  size_t n_inputs = 0;
-  check(dvr_tensor_count(planner.get(), 0, &n_inputs), "dvr_tensor_count");
   std::vector<std::vector<uint8_t>> pixels;  // caller-owned: must outlive the cycle
+  const size_t n_inputs = planner.input_count();
   for (size_t i = 0; i < n_inputs; ++i) {
     dvr_tensor_info info;
-    dvr_tensor_info_init(&info);
-    check(dvr_tensor_at(planner.get(), 0, i, &info), "dvr_tensor_at");
+    planner.input(i, &info);
     const std::string name = info.name;
     if (name.rfind("image.", 0) == 0) {
       // u8 [height, width, 3]: pixel (x, y), channel c of camera k is (x*7 + y*13 + c*29 + k*3).
@@ -73,26 +55,20 @@ int run(const char* path) {
           for (int64_t c = 0; c < 3; ++c)
             img[static_cast<size_t>((y * w + x) * 3 + c)] =
                 static_cast<uint8_t>((x * 7 + y * 13 + c * 29 + k * 3) & 255);
-      dvr_image image;
-      dvr_image_init(&image);
-      image.format = DVR_PIXEL_RGB;
-      image.width = static_cast<int32_t>(w);
-      image.height = static_cast<int32_t>(h);
-      image.data = img.data();
-      check(dvr_bind_image(planner.get(), info.name, &image), "dvr_bind_image");
+      planner.bind_image(info.name, dvr::api::rgb_image(img.data(), static_cast<int32_t>(w),
+                                                        static_cast<int32_t>(h)));
     } else if (name == "ego_status") {
-      check(dvr_bind_input(planner.get(), info.name, kEgoStatus.data(), sizeof kEgoStatus),
-            "dvr_bind_input");
+      planner.bind_input(info.name, kEgoStatus.data(), sizeof kEgoStatus);
     } else {
       throw std::runtime_error("the plan has an input '" + name +
                                "' this example does not provide");
     }
   }
 
-  check(dvr_run_cycle(planner.get(), 0.0, nullptr), "dvr_run_cycle");
+  planner.run_cycle(0.0);
   dvr_result result;
   dvr_result_init(&result);
-  check(dvr_read_result(planner.get(), &result), "dvr_read_result");
+  planner.read_result(&result);
 
   std::printf("status %s\n", dvr_cycle_status_name(result.status));
   std::printf("source %d\n", static_cast<int>(result.source));
