@@ -89,18 +89,15 @@ configure_file(${PROJECT_SOURCE_DIR}/cmake/package/diffvla.pc.in
 install(FILES ${CMAKE_CURRENT_BINARY_DIR}/package/diffvla.pc
         DESTINATION ${CMAKE_INSTALL_LIBDIR}/pkgconfig)
 
-# The runner. A fully static runner needs every library it links as an archive; while the scene
-# reader decodes pictures with OpenCV (whose codecs bring libraries the sysroot has no archives
-# of), a static build leaves it out and says so.
+# The runner. Fully static, it links every library as an archive: libpng, libjpeg and zlib for the
+# scene reader, but not OpenCV, whose archives need libraries the arm64 sysroot has no archives of
+# (a static build of the runner takes DVR_WITH_OPENCV=OFF: no pictures).
 set(DVR_PACKAGE_RUNNER ON)
-if(DVR_STATIC_EXECUTABLES)
-  get_target_property(_dvr_scene_libs dvr_scene LINK_LIBRARIES)
-  if("dvr_opencv" IN_LIST _dvr_scene_libs)
-    set(DVR_PACKAGE_RUNNER OFF)
-    set_target_properties(diffvla PROPERTIES EXCLUDE_FROM_ALL ON)
-    message(WARNING "DVR_STATIC_EXECUTABLES: the diffvla runner is not built: its scene reader "
-                    "links OpenCV, which cannot be linked statically here")
-  endif()
+if(DVR_STATIC_EXECUTABLES AND DVR_WITH_OPENCV)
+  set(DVR_PACKAGE_RUNNER OFF)
+  set_target_properties(diffvla PROPERTIES EXCLUDE_FROM_ALL ON)
+  message(WARNING "DVR_STATIC_EXECUTABLES with DVR_WITH_OPENCV: the diffvla runner is not built "
+                  "(OpenCV does not link statically); configure with -DDVR_WITH_OPENCV=OFF")
 endif()
 if(DVR_PACKAGE_RUNNER)
   install(TARGETS diffvla RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

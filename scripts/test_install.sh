@@ -241,8 +241,7 @@ step_deploy() {
     esac
   done < "$list"
   grep -q '/diffvla$' "$list" ||
-    log "NOTE: the runner is not in the artefact: its scene reader links OpenCV, which does" \
-      "not link statically"
+    die "deploy: the runner is not in the artefact (configured with DVR_WITH_OPENCV=ON?)"
 }
 
 for s in "${steps[@]}"; do
