@@ -81,6 +81,7 @@ std::unique_ptr<Planner> Planner::create(std::shared_ptr<ModelFile> model, const
   if (!(options.staleness_ms >= 0)) throw Error("planner: the staleness limit must be >= 0 ms");
   std::unique_ptr<Planner> p(new Planner());
   p->options_ = options;
+  p->input_error_.reserve(kInputErrorChars);
   p->cycle_ = Session::attach(std::move(model));
   p->cycle_->set_deadline(options.deadline_ms, options.stop_at_deadline);  // checks the value
   const ModelFile& m = p->cycle_->model();
@@ -252,14 +253,15 @@ void Planner::wait_vla_idle() {
 void Planner::run_cycle(const CycleInfo& info) {
   usage_ = VlaUsage{};
   input_error_.clear();
-  if (ego_status_in_) {
-    std::string why = check_ego_status(ego_status_in_);
-    if (!why.empty()) {
-      // Nothing runs on refused inputs: no cycle plan, no VLA pass started from them.
-      input_error_ = "ego_status: " + why + ": the cycle was not run";
-      ++cycle_count_;
-      return;
-    }
+  char why[160];
+  if (ego_status_in_ && ego_status_problem(ego_status_in_, why, sizeof why)) {
+    // Nothing runs on refused inputs: no cycle plan, no VLA pass started from them. The message
+    // fits the capacity reserved at create, so a refused cycle allocates nothing either.
+    char text[kInputErrorChars];
+    std::snprintf(text, sizeof text, "ego_status: %s: the cycle was not run", why);
+    input_error_.assign(text);
+    ++cycle_count_;
+    return;
   }
   if (rate_ == VlaRate::every_cycle) {
     usage_.available = true;

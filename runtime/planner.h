@@ -178,6 +178,7 @@ class Planner {
   const int32_t* vla_command_out_ = nullptr;
   int32_t used_command_ = -1;  // vla.command of the result the last cycle used
   const float* ego_status_in_ = nullptr;  // the cycle plan's ego_status input, when it has one
+  static constexpr size_t kInputErrorChars = 256;
   std::string input_error_;    // why the last cycle's inputs were refused (empty: they were not)
   std::array<float, 24> bound_trajectory_{};  // what the last cycle bound
 };
