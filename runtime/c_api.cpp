@@ -46,11 +46,11 @@ struct Port {
 
 }  // namespace
 
-struct dvr_planner {
-  std::shared_ptr<dvr::ModelFile> model;
-  std::unique_ptr<dvr::Planner> planner;
-  char error[kErrorChars] = "";
+namespace {
 
+// Everything dvr_compile resolves over a compiled planner; reset as a whole when a compile starts,
+// so that a failed compile leaves nothing of the previous plan behind.
+struct Resolved {
   std::vector<Port> inputs, outputs;
   std::vector<Binding> bindings;  // indexed like `inputs`; from == nullptr: not bound
   std::vector<std::string> metrics;
@@ -82,6 +82,17 @@ struct dvr_planner {
   const float* arbiter_trajectory = nullptr;
   int64_t arbiter_poses = 0;
   const float* arbiter_score = nullptr;
+};
+
+}  // namespace
+
+struct dvr_planner : Resolved {
+  std::shared_ptr<dvr::ModelFile> model;
+  std::unique_ptr<dvr::Planner> planner;
+  char error[kErrorChars] = "";
+  // The last dvr_run_cycle handled a cycle (false after a refused call, so that a stale result is
+  // never read as the current one).
+  bool cycle_handled = false;
 };
 
 namespace {
@@ -301,11 +312,8 @@ void read_result(const dvr_planner* h, dvr_result* r) {
   r->vla_score = nan;
   r->arbiter_reason = DVR_ARBITER_NO_VLA_BRANCH;
   r->vla_rate = static_cast<int32_t>(p.vla_rate());
-  const dvr::VlaUsage& u = p.last_vla_usage();
-  r->vla_pass = u.pass;
-  r->vla_input_cycle = u.input_cycle;
-  r->vla_age_ms = u.age_ms;
-  r->vla_stale = u.stale ? 1 : 0;
+  r->vla_pass = -1;
+  r->vla_input_cycle = -1;
 
   if (!p.input_error().empty()) {
     fail_cycle(r, DVR_CYCLE_INVALID_INPUT, p.input_error().c_str());
@@ -319,8 +327,10 @@ void read_result(const dvr_planner* h, dvr_result* r) {
     const size_t running = d.first_late_node == 0 ? 0 : std::min(d.first_late_node, nodes) - 1;
     r->deadline_overrun = 1;
     r->overrun_ms = d.over_ms;
-    if (running < nodes)
+    if (running < nodes) {
       copy_text(r->overrun_stage, DVR_NAME_CHARS, h->node_stage[running].c_str());
+      copy_text(r->overrun_node, DVR_NODE_CHARS, s.plan().graph().nodes()[running].name.c_str());
+    }
     if (d.stopped) {
       char why[DVR_REASON_CHARS];
       std::snprintf(why, sizeof why,
@@ -334,6 +344,11 @@ void read_result(const dvr_planner* h, dvr_result* r) {
     }
   }
 
+  const dvr::VlaUsage& u = p.last_vla_usage();
+  r->vla_pass = u.pass;
+  r->vla_input_cycle = u.input_cycle;
+  r->vla_age_ms = u.age_ms;
+  r->vla_stale = u.stale ? 1 : 0;
   if (h->choice_index) {  // read_planning_result
     r->chosen_index = h->choice_index[0];
     r->chosen_score = h->choice_score[0];
@@ -375,12 +390,12 @@ void read_result(const dvr_planner* h, dvr_result* r) {
     }
   } else {
     vla_scored = true;
-    r->vla_score = h->vla_rank_score[0];
     const auto reason = static_cast<dvr::ArbiterReason>(h->decision[1]);
     r->arbiter_reason = h->decision[1];
     r->vla_available = reason == dvr::ArbiterReason::vla_scores_higher ||
                        reason == dvr::ArbiterReason::e2e_scores_higher ||
                        reason == dvr::ArbiterReason::tie;
+    if (r->vla_available) r->vla_score = h->vla_rank_score[0];  // only a score that was offered
     set_poses(r, h->arbiter_trajectory, h->arbiter_poses);
     r->chosen_score = h->arbiter_score[0];
     if (h->decision[0] == 1) {
@@ -513,6 +528,7 @@ dvr_status dvr_open_memory(const void* bytes, size_t size, int verify, uint32_t 
   if (!out) return fail(nullptr, DVR_ERR_INVALID_ARGUMENT, "dvr_open_memory: out is null");
   *out = nullptr;
   if (check_api(api_version) != DVR_OK) return DVR_ERR_ABI;
+  if (!bytes) return fail(nullptr, DVR_ERR_INVALID_ARGUMENT, "dvr_open_memory: bytes is null");
   return guarded(nullptr, DVR_ERR_FORMAT, [&] {
     std::unique_ptr<dvr_planner> h(new dvr_planner());
     dvr::OpenOptions o;
@@ -525,10 +541,7 @@ dvr_status dvr_open_memory(const void* bytes, size_t size, int verify, uint32_t 
 
 void dvr_close(dvr_planner* planner) {
   if (!planner) return;
-  try {
-    delete planner;  // ~Planner joins the VLA worker
-  } catch (...) {
-  }
+  delete planner;  // ~Planner joins the VLA worker
 }
 
 const char* dvr_planner_error(const dvr_planner* planner) { return planner ? planner->error : ""; }
@@ -573,30 +586,34 @@ dvr_status dvr_compile(dvr_planner* h, const dvr_options* o) {
     // The old plans (and their locked pages and threads) go first: a failed compile leaves the
     // handle uncompiled.
     h->planner.reset();
-    h->inputs.clear();
-    h->outputs.clear();
-    h->bindings.clear();
+    static_cast<Resolved&>(*h) = Resolved{};
+    h->cycle_handled = false;
     std::unique_ptr<dvr::Planner> p = dvr::Planner::create(h->model, po);
     h->planner = std::move(p);
     try {
       resolve(h);
     } catch (const dvr::Error& e) {
       h->planner.reset();
+      static_cast<Resolved&>(*h) = Resolved{};
       return fail(h, DVR_ERR_UNSUPPORTED, e.what());
+    } catch (...) {
+      h->planner.reset();
+      static_cast<Resolved&>(*h) = Resolved{};
+      throw;
     }
     return DVR_OK;
   });
 }
 
 dvr_status dvr_tensor_count(const dvr_planner* h, int is_output, size_t* count) {
-  if (need_compiled(h) != DVR_OK) return DVR_ERR_STATE;
+  if (const dvr_status st = need_compiled(h)) return st;
   if (!count) return fail(const_cast<dvr_planner*>(h), DVR_ERR_INVALID_ARGUMENT, "count is null");
   *count = is_output ? h->outputs.size() : h->inputs.size();
   return DVR_OK;
 }
 
 dvr_status dvr_tensor_at(const dvr_planner* h, int is_output, size_t index, dvr_tensor_info* info) {
-  if (need_compiled(h) != DVR_OK) return DVR_ERR_STATE;
+  if (const dvr_status st = need_compiled(h)) return st;
   dvr_planner* mh = const_cast<dvr_planner*>(h);
   if (!info) return fail(mh, DVR_ERR_INVALID_ARGUMENT, "info is null");
   if (check_size(mh, info->struct_size, sizeof(dvr_tensor_info), "dvr_tensor_info") != DVR_OK)
@@ -609,7 +626,7 @@ dvr_status dvr_tensor_at(const dvr_planner* h, int is_output, size_t index, dvr_
 
 dvr_status dvr_tensor_find(const dvr_planner* h, int is_output, const char* name,
                            dvr_tensor_info* info) {
-  if (need_compiled(h) != DVR_OK) return DVR_ERR_STATE;
+  if (const dvr_status st = need_compiled(h)) return st;
   dvr_planner* mh = const_cast<dvr_planner*>(h);
   if (!info) return fail(mh, DVR_ERR_INVALID_ARGUMENT, "info is null");
   if (check_size(mh, info->struct_size, sizeof(dvr_tensor_info), "dvr_tensor_info") != DVR_OK)
@@ -621,7 +638,7 @@ dvr_status dvr_tensor_find(const dvr_planner* h, int is_output, const char* name
 }
 
 dvr_status dvr_metric_name(const dvr_planner* h, size_t index, const char** name) {
-  if (need_compiled(h) != DVR_OK) return DVR_ERR_STATE;
+  if (const dvr_status st = need_compiled(h)) return st;
   dvr_planner* mh = const_cast<dvr_planner*>(h);
   if (!name) return fail(mh, DVR_ERR_INVALID_ARGUMENT, "name is null");
   if (index >= h->metrics.size()) return fail(mh, DVR_ERR_INVALID_ARGUMENT, "metric index out of range");
@@ -630,7 +647,7 @@ dvr_status dvr_metric_name(const dvr_planner* h, size_t index, const char** name
 }
 
 dvr_status dvr_bind_image(dvr_planner* h, const char* name, const dvr_image* image) {
-  if (need_compiled(h) != DVR_OK) return DVR_ERR_STATE;
+  if (const dvr_status st = need_compiled(h)) return st;
   const Port* p = find_port(h->inputs, name);
   if (!p) return unknown_name(h, "input", name);
   if (image && check_size(h, image->struct_size, sizeof(dvr_image), "dvr_image") != DVR_OK)
@@ -668,7 +685,7 @@ dvr_status dvr_bind_image(dvr_planner* h, const char* name, const dvr_image* ima
 }
 
 dvr_status dvr_bind_input(dvr_planner* h, const char* name, const void* data, size_t bytes) {
-  if (need_compiled(h) != DVR_OK) return DVR_ERR_STATE;
+  if (const dvr_status st = need_compiled(h)) return st;
   const Port* p = find_port(h->inputs, name);
   if (!p) return unknown_name(h, "input", name);
   Binding& b = h->bindings[static_cast<size_t>(p - h->inputs.data())];
@@ -687,7 +704,7 @@ dvr_status dvr_bind_input(dvr_planner* h, const char* name, const void* data, si
 }
 
 dvr_status dvr_set_input(dvr_planner* h, const char* name, const void* data, size_t bytes) {
-  if (need_compiled(h) != DVR_OK) return DVR_ERR_STATE;
+  if (const dvr_status st = need_compiled(h)) return st;
   const Port* p = find_port(h->inputs, name);
   if (!p) return unknown_name(h, "input", name);
   if (!data) return fail(h, DVR_ERR_INVALID_ARGUMENT, "dvr_set_input: data is null");
@@ -702,7 +719,8 @@ dvr_status dvr_set_input(dvr_planner* h, const char* name, const void* data, siz
 }
 
 dvr_status dvr_run_cycle(dvr_planner* h, double time_ms, const dvr_pose* pose) {
-  if (need_compiled(h) != DVR_OK) return DVR_ERR_STATE;
+  if (const dvr_status st = need_compiled(h)) return st;
+  h->cycle_handled = false;
   dvr::CycleInfo info;
   info.time_ms = time_ms;
   if (pose) info.pose = {pose->x, pose->y, pose->yaw};
@@ -713,23 +731,25 @@ dvr_status dvr_run_cycle(dvr_planner* h, double time_ms, const dvr_pose* pose) {
     if (b.from) std::memcpy(b.to, b.from, b.bytes);
   return guarded(h, DVR_ERR_INTERNAL, [&] {
     h->planner->run_cycle(info);
+    h->cycle_handled = true;
     return DVR_OK;
   });
 }
 
 dvr_status dvr_read_result(const dvr_planner* h, dvr_result* result) {
-  if (need_compiled(h) != DVR_OK) return DVR_ERR_STATE;
+  if (const dvr_status st = need_compiled(h)) return st;
   dvr_planner* mh = const_cast<dvr_planner*>(h);
   if (!result) return fail(mh, DVR_ERR_INVALID_ARGUMENT, "result is null");
   if (check_size(mh, result->struct_size, sizeof(dvr_result), "dvr_result") != DVR_OK)
     return DVR_ERR_ABI;
-  if (h->planner->cycles() == 0) return fail(mh, DVR_ERR_STATE, "no cycle has run yet");
+  if (!h->cycle_handled)
+    return fail(mh, DVR_ERR_STATE, "no result: no cycle has run since compile, or the last dvr_run_cycle failed");
   read_result(h, result);
   return DVR_OK;
 }
 
 dvr_status dvr_read_topk(const dvr_planner* h, dvr_candidate* out, size_t capacity, size_t* count) {
-  if (need_compiled(h) != DVR_OK) return DVR_ERR_STATE;
+  if (const dvr_status st = need_compiled(h)) return st;
   dvr_planner* mh = const_cast<dvr_planner*>(h);
   if (!count) return fail(mh, DVR_ERR_INVALID_ARGUMENT, "count is null");
   *count = 0;
@@ -737,7 +757,8 @@ dvr_status dvr_read_topk(const dvr_planner* h, dvr_candidate* out, size_t capaci
   for (size_t i = 0; i < capacity; ++i)
     if (check_size(mh, out[i].struct_size, sizeof(dvr_candidate), "dvr_candidate") != DVR_OK)
       return DVR_ERR_ABI;
-  if (h->planner->cycles() == 0) return fail(mh, DVR_ERR_STATE, "no cycle has run yet");
+  if (!h->cycle_handled)
+    return fail(mh, DVR_ERR_STATE, "no result: no cycle has run since compile, or the last dvr_run_cycle failed");
   const dvr::Planner& p = *h->planner;
   if (!h->choice_index || !p.input_error().empty() || p.cycle().last_deadline().stopped)
     return DVR_OK;  // nothing was scored
@@ -764,7 +785,7 @@ dvr_status dvr_read_topk(const dvr_planner* h, dvr_candidate* out, size_t capaci
 
 dvr_status dvr_output_data(const dvr_planner* h, const char* name, const void** data,
                            uint64_t* bytes) {
-  if (need_compiled(h) != DVR_OK) return DVR_ERR_STATE;
+  if (const dvr_status st = need_compiled(h)) return st;
   dvr_planner* mh = const_cast<dvr_planner*>(h);
   if (!data || !bytes) return fail(mh, DVR_ERR_INVALID_ARGUMENT, "data or bytes is null");
   const Port* p = find_port(h->outputs, name);
@@ -775,7 +796,7 @@ dvr_status dvr_output_data(const dvr_planner* h, const char* name, const void** 
 }
 
 dvr_status dvr_wait_vla_idle(dvr_planner* h) {
-  if (need_compiled(h) != DVR_OK) return DVR_ERR_STATE;
+  if (const dvr_status st = need_compiled(h)) return st;
   return guarded(h, DVR_ERR_INTERNAL, [&] {
     h->planner->wait_vla_idle();
     return DVR_OK;

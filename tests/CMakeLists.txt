@@ -146,7 +146,9 @@ if(NOT DVR_KERNELS_ONLY)
     target_link_libraries(test_vla PRIVATE dvr_runtime)
     set_tests_properties(test_vla PROPERTIES FIXTURES_REQUIRED vla_tiny_model
                          ENVIRONMENT "${_dvr_vla_tiny_env}")
-    dvr_add_test(test_c_api runtime/test_c_api.cpp support/alloc_counter.cpp)
+    dvr_add_test(test_c_api runtime/test_c_api.cpp runtime/c_api_no_exceptions.cpp
+                 support/alloc_counter.cpp)
+    set_source_files_properties(runtime/c_api_no_exceptions.cpp PROPERTIES COMPILE_OPTIONS -fno-exceptions)
     target_link_libraries(test_c_api PRIVATE dvr_runtime)
     set_tests_properties(test_c_api PROPERTIES FIXTURES_REQUIRED vla_tiny_model
                          ENVIRONMENT "${_dvr_vla_tiny_env}")

@@ -14,7 +14,11 @@
  * ABI: the API version is DVR_API_VERSION (major << 16 | minor); a library whose major differs
  * from the header's is refused by dvr_open_* (DVR_ERR_ABI). Every struct the caller passes begins
  * with `struct_size`, set by its *_init function; a call given a struct of another size fails
- * with DVR_ERR_ABI, so a caller built against another layout never reads or writes past it.
+ * with DVR_ERR_ABI, so a caller built against another layout never reads or writes past it. A
+ * change of any struct's layout changes the major version.
+ *
+ * A failed dvr_run_cycle leaves no result: dvr_read_result and dvr_read_topk then fail with
+ * DVR_ERR_STATE until a cycle is handled, so a stale plan is never read as the current one.
  */
 #ifndef DIFFVLA_DIFFVLA_H
 #define DIFFVLA_DIFFVLA_H
@@ -43,6 +47,7 @@ extern "C" {
 #define DVR_MAX_DIMS 8
 #define DVR_REASON_CHARS 256
 #define DVR_NAME_CHARS 64
+#define DVR_NODE_CHARS 128
 
 typedef enum dvr_status {
   DVR_OK = 0,
@@ -113,6 +118,10 @@ typedef enum dvr_pixel_format {
 } dvr_pixel_format;
 
 typedef struct dvr_planner dvr_planner;
+
+/* The enums cross the API as 32-bit integers: a build with -fshort-enums would not match the
+ * library and is refused here. */
+typedef char dvr_enum_size_check[sizeof(dvr_status) == 4 ? 1 : -1];
 
 typedef struct dvr_options {
   uint32_t struct_size;             /* sizeof(dvr_options): set by dvr_options_init */
@@ -193,13 +202,14 @@ typedef struct dvr_result {
   int32_t vla_rate;                 /* dvr_vla_rate the planner runs at */
   int32_t vla_available;            /* a VLA trajectory was offered to the arbiter */
   int32_t vla_stale;                /* asynchronous: the latest result was past the staleness limit */
-  float vla_score;                  /* s^VLA (NaN when none was scored) */
+  float vla_score;                  /* s^VLA of the trajectory offered (NaN when none was) */
   int64_t vla_pass, vla_input_cycle; /* which VLA pass, computed from which cycle's inputs (-1) */
   double vla_age_ms;                /* time since those inputs */
   /* The deadline (dvr_options.deadline_ms). */
   int32_t deadline_overrun;
   double overrun_ms;
   char overrun_stage[DVR_NAME_CHARS]; /* the stage running when it passed ("" if none) */
+  char overrun_node[DVR_NODE_CHARS];  /* the plan node running then (truncated) */
 } dvr_result;
 
 /* One of the top-k E2E candidates. */

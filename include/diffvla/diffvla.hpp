@@ -3,8 +3,11 @@
 // dvr::api::Planner owns a handle (RAII, movable, not copyable). By default a failed call throws
 // dvr::api::Error (status and message); define DIFFVLA_NO_EXCEPTIONS before including this header
 // (or build with -fno-exceptions) and every call returns the dvr_status instead, the message
-// being error(). Nothing here allocates on the cycle path: run_cycle, read_result and read_topk
-// are the C calls.
+// being error(). The two modes live in distinct inline namespaces, so translation units built
+// either way may be linked together. A successful run_cycle, read_result or read_topk allocates
+// nothing (they are the C calls); a failure that throws builds the exception's message.
+// A handle needs exclusive access for every call, const ones included (they record the message
+// of a failure in the handle).
 #ifndef DIFFVLA_DIFFVLA_HPP
 #define DIFFVLA_DIFFVLA_HPP
 
@@ -22,6 +25,11 @@
 #endif
 
 namespace dvr::api {
+#ifndef DIFFVLA_NO_EXCEPTIONS
+inline namespace throwing {
+#else
+inline namespace status_codes {
+#endif
 
 #ifndef DIFFVLA_NO_EXCEPTIONS
 class Error : public std::runtime_error {
@@ -140,12 +148,13 @@ class Planner {
   }
   // Fills `r` (its struct_size is set here).
   dvr_status read_result(dvr_result* r) const {
-    r->struct_size = sizeof *r;
+    if (r) r->struct_size = sizeof *r;
     return wrap(dvr_read_result(h_, r));
   }
   // Fills up to `capacity` candidates; *count is how many.
   dvr_status read_topk(dvr_candidate* out, size_t capacity, size_t* count) const {
-    for (size_t i = 0; i < capacity; ++i) out[i].struct_size = sizeof(dvr_candidate);
+    if (out)
+      for (size_t i = 0; i < capacity; ++i) out[i].struct_size = sizeof(dvr_candidate);
     return wrap(dvr_read_topk(h_, out, capacity, count));
   }
   dvr_status wait_vla_idle() { return wrap(dvr_wait_vla_idle(h_)); }
@@ -165,6 +174,7 @@ class Planner {
   dvr_planner* h_ = nullptr;
 };
 
+}  // inline namespace
 }  // namespace dvr::api
 
 #endif  // DIFFVLA_DIFFVLA_HPP

@@ -28,6 +28,9 @@
 #include "tests/support/alloc_counter.h"
 
 namespace dvr {
+namespace test {
+dvr_status wrapper_open_status(const char* path);  // c_api_no_exceptions.cpp
+}  // namespace test
 namespace {
 
 const char* model_path() { return std::getenv("DVR_VLA_MODEL"); }
@@ -177,7 +180,11 @@ void expect_same(const dvr_result& c, const PlanningResult& r, const std::string
   if (r.vla.scored) {
     EXPECT_EQ(std::string(arbiter_reason_name(static_cast<ArbiterReason>(c.arbiter_reason))),
               r.vla.reason);
-    EXPECT_EQ(bits(c.vla_score), bits(r.vla.rank_score));
+    if (r.vla_available) {
+      EXPECT_EQ(bits(c.vla_score), bits(r.vla.rank_score));
+    } else {
+      EXPECT_TRUE(std::isnan(c.vla_score)) << "a score was reported for no offered trajectory";
+    }
   } else {
     EXPECT_EQ(c.arbiter_reason, DVR_ARBITER_NO_VLA_BRANCH);
   }
@@ -188,6 +195,7 @@ void expect_same(const dvr_result& c, const PlanningResult& r, const std::string
   EXPECT_EQ(c.deadline_overrun != 0, r.deadline_overrun);
   if (r.deadline_overrun) {
     EXPECT_EQ(std::string(c.overrun_stage), r.overrun_stage);
+    EXPECT_EQ(std::string(c.overrun_node), r.overrun_node.substr(0, DVR_NODE_CHARS - 1));
   }
 }
 
@@ -446,9 +454,52 @@ long allocations_over_cycles(const dvr_options& o, bool nv12) {
     cycle(c);
     dvr_wait_vla_idle(h.h);
   }
+  // Refused cycles too: a non-finite ego status fails the cycle with a message, which must not
+  // allocate either.
+  auto refused = [&](int c) {
+    const float keep = in.ego[13];
+    in.ego[13] = std::numeric_limits<float>::quiet_NaN();
+    EXPECT_EQ(dvr_run_cycle(h.h, 10.0 * c, nullptr), DVR_OK);
+    EXPECT_EQ(dvr_read_result(h.h, &r), DVR_OK);
+    EXPECT_EQ(dvr_read_topk(h.h, top, 8, &n), DVR_OK);
+    EXPECT_EQ(r.status, DVR_CYCLE_INVALID_INPUT);
+    in.ego[13] = keep;
+  };
+  refused(4);
   test::start_counting_allocations();
-  for (int c = 4; c < 24; ++c) cycle(c);
+  for (int c = 5; c < 25; ++c) {
+    if (c % 5 == 0)
+      refused(c);
+    else
+      cycle(c);
+  }
   dvr_wait_vla_idle(h.h);
+  return test::stop_counting_allocations();
+}
+
+// Cycles that pass their deadline, stopped or not, with the result read.
+long allocations_over_late_cycles(bool stop) {
+  dvr_options o = options(DVR_VLA_EVERY_CYCLE, 2);
+  o.deadline_ms = 1e-6;
+  o.stop_at_deadline = stop;
+  Handle h;
+  open_and_compile(h, o);
+  Inputs in = make_inputs(h.h, 3);
+  bind_packed(h.h, in);
+  dvr_result r;
+  dvr_result_init(&r);
+  dvr_candidate top[8];
+  for (dvr_candidate& c : top) dvr_candidate_init(&c);
+  size_t n = 0;
+  for (int c = 0; c < 3; ++c) EXPECT_EQ(dvr_run_cycle(h.h, c, nullptr), DVR_OK);
+  test::start_counting_allocations();
+  for (int c = 3; c < 13; ++c) {
+    EXPECT_EQ(dvr_run_cycle(h.h, c, nullptr), DVR_OK);
+    EXPECT_EQ(dvr_read_result(h.h, &r), DVR_OK);
+    EXPECT_EQ(dvr_read_topk(h.h, top, 8, &n), DVR_OK);
+    EXPECT_EQ(r.deadline_overrun, 1);
+    EXPECT_EQ(r.status, stop ? DVR_CYCLE_DEADLINE_EXCEEDED : DVR_CYCLE_OK) << r.status_reason;
+  }
   return test::stop_counting_allocations();
 }
 
@@ -463,6 +514,8 @@ TEST(CApi, WholeCyclesIncludingTheResultAllocateNothing) {
         EXPECT_EQ(allocations_over_cycles(o, rate == DVR_VLA_ASYNC), 0)
             << "rate " << rate << ", " << o.threads << " threads, profiling " << profiling;
       }
+  EXPECT_EQ(allocations_over_late_cycles(false), 0) << "late cycles";
+  EXPECT_EQ(allocations_over_late_cycles(true), 0) << "stopped cycles";
 }
 
 TEST(CApi, FailedCyclesReturnNoPlan) {
@@ -503,9 +556,16 @@ TEST(CApi, FailedCyclesReturnNoPlan) {
   Inputs in = make_inputs(h.h, 2);
   bind_packed(h.h, in);
   ASSERT_EQ(dvr_run_cycle(h.h, 0, nullptr), DVR_OK);
+  auto cpp = Planner::create(model_path(), cpp_options(o));
+  copy_inputs(*cpp, in);
+  cpp->run_cycle({});
   dvr_result r;
   dvr_result_init(&r);
   ASSERT_EQ(dvr_read_result(h.h, &r), DVR_OK);
+  const PlanningResult want = cpp->read_result();
+  ASSERT_EQ(want.status, CycleStatus::deadline_exceeded);
+  expect_same(r, want, "stopped at the deadline");
+  EXPECT_GT(std::strlen(r.overrun_node), 0u);
   EXPECT_EQ(r.status, DVR_CYCLE_DEADLINE_EXCEEDED);
   EXPECT_EQ(r.deadline_overrun, 1);
   EXPECT_EQ(r.n_poses, 0);
@@ -612,7 +672,78 @@ TEST(CApi, AModelInCallerMemoryGivesTheFileBits) {
   EXPECT_NE(std::string(dvr_last_error()).find("(model in memory)"), std::string::npos)
       << dvr_last_error();
   EXPECT_EQ(h, nullptr);
-  EXPECT_EQ(dvr_open_memory(nullptr, 10, 1, DVR_API_VERSION, &h), DVR_ERR_FORMAT);
+  EXPECT_EQ(dvr_open_memory(nullptr, 10, 1, DVR_API_VERSION, &h), DVR_ERR_INVALID_ARGUMENT);
+}
+
+TEST(CApi, AFailedCallLeavesNoResultAndNullArgumentsAreRefused) {
+  REQUIRE_MODEL();
+  Handle h;
+  open_and_compile(h, options(DVR_VLA_OFF, 1));
+  Inputs in = make_inputs(h.h, 6);
+  bind_packed(h.h, in);
+  dvr_result r;
+  dvr_result_init(&r);
+  dvr_candidate top[2];
+  for (dvr_candidate& c : top) dvr_candidate_init(&c);
+  size_t n = 0;
+  ASSERT_EQ(dvr_run_cycle(h.h, 0, nullptr), DVR_OK);
+  ASSERT_EQ(dvr_read_result(h.h, &r), DVR_OK);
+  ASSERT_EQ(r.status, DVR_CYCLE_OK);
+  // A refused call: the previous cycle's plan must not be read as this one's.
+  const dvr_pose bad{std::numeric_limits<double>::infinity(), 0, 0};
+  EXPECT_EQ(dvr_run_cycle(h.h, 1, &bad), DVR_ERR_INVALID_ARGUMENT);
+  EXPECT_EQ(dvr_read_result(h.h, &r), DVR_ERR_STATE);
+  EXPECT_EQ(dvr_read_topk(h.h, top, 2, &n), DVR_ERR_STATE);
+  ASSERT_EQ(dvr_run_cycle(h.h, 2, nullptr), DVR_OK);
+  EXPECT_EQ(dvr_read_result(h.h, &r), DVR_OK);
+  EXPECT_EQ(r.cycle, 1);  // the refused call was not a cycle
+
+  dvr_options o = options(DVR_VLA_OFF, 1);
+  dvr_tensor_info t;
+  dvr_tensor_info_init(&t);
+  size_t count = 0;
+  const char* name = nullptr;
+  const void* data = nullptr;
+  uint64_t bytes = 0;
+  EXPECT_EQ(dvr_compile(nullptr, &o), DVR_ERR_INVALID_ARGUMENT);
+  EXPECT_EQ(dvr_compile(h.h, nullptr), DVR_ERR_INVALID_ARGUMENT);
+  EXPECT_EQ(dvr_read_result(h.h, nullptr), DVR_ERR_INVALID_ARGUMENT);
+  EXPECT_EQ(dvr_read_topk(h.h, nullptr, 1, &n), DVR_ERR_INVALID_ARGUMENT);
+  EXPECT_EQ(dvr_read_topk(h.h, top, 2, nullptr), DVR_ERR_INVALID_ARGUMENT);
+  EXPECT_EQ(dvr_tensor_at(h.h, 0, 0, nullptr), DVR_ERR_INVALID_ARGUMENT);
+  EXPECT_EQ(dvr_tensor_count(h.h, 0, nullptr), DVR_ERR_INVALID_ARGUMENT);
+  EXPECT_EQ(dvr_tensor_count(nullptr, 0, &count), DVR_ERR_INVALID_ARGUMENT);
+  EXPECT_EQ(dvr_tensor_find(h.h, 0, nullptr, &t), DVR_ERR_INVALID_ARGUMENT);
+  EXPECT_EQ(dvr_metric_name(h.h, 0, nullptr), DVR_ERR_INVALID_ARGUMENT);
+  EXPECT_EQ(dvr_metric_name(h.h, 1000, &name), DVR_ERR_INVALID_ARGUMENT);
+  EXPECT_EQ(dvr_bind_image(h.h, nullptr, nullptr), DVR_ERR_INVALID_ARGUMENT);
+  EXPECT_EQ(dvr_bind_input(h.h, nullptr, in.ego.data(), 128), DVR_ERR_INVALID_ARGUMENT);
+  EXPECT_EQ(dvr_set_input(h.h, "ego_status", nullptr, 128), DVR_ERR_INVALID_ARGUMENT);
+  EXPECT_EQ(dvr_output_data(h.h, "choice.index", nullptr, &bytes), DVR_ERR_INVALID_ARGUMENT);
+  EXPECT_EQ(dvr_output_data(h.h, "no.such.output", &data, &bytes), DVR_ERR_INVALID_ARGUMENT);
+  EXPECT_EQ(dvr_run_cycle(nullptr, 0, nullptr), DVR_ERR_INVALID_ARGUMENT);
+  EXPECT_EQ(dvr_open_memory(nullptr, 64, 1, DVR_API_VERSION, nullptr), DVR_ERR_INVALID_ARGUMENT);
+  t.struct_size = 3;
+  EXPECT_EQ(dvr_tensor_at(h.h, 0, 0, &t), DVR_ERR_ABI);
+  top[1].struct_size = sizeof(dvr_candidate) + 4;
+  EXPECT_EQ(dvr_read_topk(h.h, top, 2, &n), DVR_ERR_ABI);
+  dvr_image im;
+  dvr_image_init(&im);
+  im.struct_size = sizeof(dvr_image) + 8;
+  EXPECT_EQ(dvr_bind_image(h.h, in.images.begin()->first.c_str(), &im), DVR_ERR_ABI);
+
+  // A recompile clears the bindings and the result: with the images and the ego status unbound
+  // (zeros), the cycle is refused for its ego status.
+  ASSERT_EQ(dvr_compile(h.h, &o), DVR_OK);
+  EXPECT_EQ(dvr_read_result(h.h, &r), DVR_ERR_STATE);
+  ASSERT_EQ(dvr_run_cycle(h.h, 0, nullptr), DVR_OK);
+  ASSERT_EQ(dvr_read_result(h.h, &r), DVR_OK);
+  EXPECT_EQ(r.status, DVR_CYCLE_INVALID_INPUT) << r.status_reason;
+  // A failed compile leaves the handle uncompiled.
+  o.budget_bytes = 4096;
+  EXPECT_EQ(dvr_compile(h.h, &o), DVR_ERR_BUDGET);
+  EXPECT_EQ(dvr_run_cycle(h.h, 0, nullptr), DVR_ERR_STATE);
+  EXPECT_EQ(dvr_tensor_count(h.h, 0, &count), DVR_ERR_STATE);
 }
 
 TEST(CApi, TheCppWrapperThrowsWithTheStatusAndMessage) {
@@ -645,6 +776,10 @@ TEST(CApi, TheCppWrapperThrowsWithTheStatusAndMessage) {
   api::Planner moved = std::move(p);
   EXPECT_FALSE(p.is_open());
   EXPECT_TRUE(moved.is_open());
+  // The status-code form of the wrapper (c_api_no_exceptions.cpp, built with -fno-exceptions and
+  // linked into this binary beside the throwing form).
+  EXPECT_EQ(test::wrapper_open_status("/nonexistent/x.dvr"), DVR_ERR_IO);
+  EXPECT_EQ(test::wrapper_open_status(model_path()), DVR_OK);
 }
 
 }  // namespace
