@@ -21,8 +21,8 @@
 
 #include "kernels/arbiter/arbiter.h"
 #include "kernels/core/error.h"
-#include "kernels/planning/planning.h"
 #include "kernels/image/pixel_format.h"
+#include "kernels/planning/planning.h"
 #include "runtime/build_info.h"
 #include "runtime/planner.h"
 #include "runtime/planning_result.h"
@@ -146,10 +146,9 @@ dvr_status check_size(dvr_planner* h, uint32_t got, size_t want, const char* wha
 dvr_status check_api(uint32_t api_version) {
   if ((api_version >> 16) == DVR_API_VERSION_MAJOR) return DVR_OK;
   char msg[160];
-  std::snprintf(msg, sizeof msg,
-                "the caller was built against C API %u.%u, this library implements %d.%d",
-                api_version >> 16, api_version & 0xffff, DVR_API_VERSION_MAJOR,
-                DVR_API_VERSION_MINOR);
+  std::snprintf(
+      msg, sizeof msg, "the caller was built against C API %u.%u, this library implements %d.%d",
+      api_version >> 16, api_version & 0xffff, DVR_API_VERSION_MAJOR, DVR_API_VERSION_MINOR);
   return fail(nullptr, DVR_ERR_ABI, msg);
 }
 
@@ -249,12 +248,12 @@ void resolve(dvr_planner* h) {
   h->arbiter_trajectory = out_or_null<float>(s, "arbiter.trajectory", &n);
   h->arbiter_poses = n / 3;
   h->arbiter_score = out_or_null<float>(s, "arbiter.score");
-  if (h->choice_index && !(h->choice_score && h->choice_trajectory && h->filter_counts &&
-                           h->all_dropped && h->topk && h->rank_score && h->scores &&
-                           h->traj_pred && h->keep))
+  if (h->choice_index &&
+      !(h->choice_score && h->choice_trajectory && h->filter_counts && h->all_dropped && h->topk &&
+        h->rank_score && h->scores && h->traj_pred && h->keep))
     throw dvr::Error("the plan's E2E outputs are incomplete");
-  if (h->decision && !(h->vla_scores && h->vla_rank_score && h->arbiter_trajectory &&
-                       h->arbiter_score))
+  if (h->decision &&
+      !(h->vla_scores && h->vla_rank_score && h->arbiter_trajectory && h->arbiter_score))
     throw dvr::Error("the plan's arbiter outputs are incomplete");
   const int64_t most_poses = std::max({h->poses, h->vla_poses, h->arbiter_poses});
   if (most_poses > DVR_MAX_POSES)
@@ -431,15 +430,24 @@ const char* dvr_version_string(void) {
 
 const char* dvr_status_name(dvr_status status) {
   switch (status) {
-    case DVR_OK: return "ok";
-    case DVR_ERR_INVALID_ARGUMENT: return "invalid_argument";
-    case DVR_ERR_IO: return "io";
-    case DVR_ERR_FORMAT: return "format";
-    case DVR_ERR_BUDGET: return "budget";
-    case DVR_ERR_UNSUPPORTED: return "unsupported";
-    case DVR_ERR_STATE: return "state";
-    case DVR_ERR_ABI: return "abi";
-    case DVR_ERR_INTERNAL: return "internal";
+    case DVR_OK:
+      return "ok";
+    case DVR_ERR_INVALID_ARGUMENT:
+      return "invalid_argument";
+    case DVR_ERR_IO:
+      return "io";
+    case DVR_ERR_FORMAT:
+      return "format";
+    case DVR_ERR_BUDGET:
+      return "budget";
+    case DVR_ERR_UNSUPPORTED:
+      return "unsupported";
+    case DVR_ERR_STATE:
+      return "state";
+    case DVR_ERR_ABI:
+      return "abi";
+    case DVR_ERR_INTERNAL:
+      return "internal";
   }
   return "unknown";
 }
@@ -641,7 +649,8 @@ dvr_status dvr_metric_name(const dvr_planner* h, size_t index, const char** name
   if (const dvr_status st = need_compiled(h)) return st;
   dvr_planner* mh = const_cast<dvr_planner*>(h);
   if (!name) return fail(mh, DVR_ERR_INVALID_ARGUMENT, "name is null");
-  if (index >= h->metrics.size()) return fail(mh, DVR_ERR_INVALID_ARGUMENT, "metric index out of range");
+  if (index >= h->metrics.size())
+    return fail(mh, DVR_ERR_INVALID_ARGUMENT, "metric index out of range");
   *name = h->metrics[index].c_str();
   return DVR_OK;
 }
@@ -659,8 +668,8 @@ dvr_status dvr_bind_image(dvr_planner* h, const char* name, const dvr_image* ima
   if (image) {
     if (image->width != t.shape[1] || image->height != t.shape[0]) {
       char msg[200];
-      std::snprintf(msg, sizeof msg, "input '%s' is %lld x %lld pixels, the image is %d x %d",
-                    name, static_cast<long long>(t.shape[1]), static_cast<long long>(t.shape[0]),
+      std::snprintf(msg, sizeof msg, "input '%s' is %lld x %lld pixels, the image is %d x %d", name,
+                    static_cast<long long>(t.shape[1]), static_cast<long long>(t.shape[0]),
                     image->width, image->height);
       return fail(h, DVR_ERR_INVALID_ARGUMENT, msg);
     }
@@ -743,7 +752,8 @@ dvr_status dvr_read_result(const dvr_planner* h, dvr_result* result) {
   if (check_size(mh, result->struct_size, sizeof(dvr_result), "dvr_result") != DVR_OK)
     return DVR_ERR_ABI;
   if (!h->cycle_handled)
-    return fail(mh, DVR_ERR_STATE, "no result: no cycle has run since compile, or the last dvr_run_cycle failed");
+    return fail(mh, DVR_ERR_STATE,
+                "no result: no cycle has run since compile, or the last dvr_run_cycle failed");
   read_result(h, result);
   return DVR_OK;
 }
@@ -758,7 +768,8 @@ dvr_status dvr_read_topk(const dvr_planner* h, dvr_candidate* out, size_t capaci
     if (check_size(mh, out[i].struct_size, sizeof(dvr_candidate), "dvr_candidate") != DVR_OK)
       return DVR_ERR_ABI;
   if (!h->cycle_handled)
-    return fail(mh, DVR_ERR_STATE, "no result: no cycle has run since compile, or the last dvr_run_cycle failed");
+    return fail(mh, DVR_ERR_STATE,
+                "no result: no cycle has run since compile, or the last dvr_run_cycle failed");
   const dvr::Planner& p = *h->planner;
   if (!h->choice_index || !p.input_error().empty() || p.cycle().last_deadline().stopped)
     return DVR_OK;  // nothing was scored
