@@ -196,7 +196,6 @@ void Session::compile(const SessionOptions& options) {
   plan_ = std::move(plan);
   arena_ = std::move(arena);
   image_views_ = std::move(views);
-  kernels_ = &kernels;
   steps_ = std::move(steps);
   step_ptrs_.clear();
   for (auto& s : steps_) step_ptrs_.push_back(s.get());
@@ -214,34 +213,32 @@ void Session::compile(const SessionOptions& options) {
   }
 }
 
-void Session::bind_image(const std::string& name, const ImageView* view) {
-  const int t = plan().graph().find_tensor(name);
-  for (auto& v : image_views_) {
-    if (v.first != t) continue;
-    if (view == nullptr) {
-      *v.second = ImageView{};
-      return;
-    }
-    const Tensor& desc = plan_->graph().tensor(t);
-    if (view->data == nullptr) throw Error("session: input '" + name + "': the image has no pixels (null data)");
-    if (const char* why = image_view_error(*view, desc.shape[0], desc.shape[1]))
-      throw Error("session: input '" + name + "': " + why);
-    *v.second = *view;
-    return;
-  }
-  throw Error("session: the model has no camera image input '" + name + "'");
-}
-
-const ImageView* Session::image_binding(const std::string& name) const {
+ImageView* Session::image_slot(const std::string& name) const {
   const int t = plan().graph().find_tensor(name);
   for (const auto& v : image_views_)
     if (v.first == t) return v.second.get();
   return nullptr;
 }
 
+void Session::bind_image(const std::string& name, const ImageView* view) {
+  ImageView* slot = image_slot(name);
+  if (!slot) throw Error("session: the model has no camera image input '" + name + "'");
+  if (view == nullptr) {
+    *slot = ImageView{};
+    return;
+  }
+  const Tensor& desc = plan_->graph().tensor(plan_->graph().find_tensor(name));
+  if (view->data == nullptr) throw Error("session: input '" + name + "': the image has no pixels (null data)");
+  if (const char* why = image_view_error(*view, desc.shape[0], desc.shape[1]))
+    throw Error("session: input '" + name + "': " + why);
+  *slot = *view;
+}
+
+const ImageView* Session::image_binding(const std::string& name) const { return image_slot(name); }
+
 const KernelTable& Session::kernels() const {
-  if (!kernels_) throw Error("session: compile() has not been called");
-  return *kernels_;
+  const PlanOptions& o = plan().options();
+  return kernel_table(o.level, o.profile);
 }
 
 TensorRef Session::ref(int t) const {

@@ -163,7 +163,7 @@ class Session {
   std::vector<std::pair<void*, size_t>> locked_constants_;  // page ranges mlock'ed
   // One binding slot per image input (graph tensor id, view), read by the steps that take it.
   std::vector<std::pair<int, std::unique_ptr<ImageView>>> image_views_;
-  const KernelTable* kernels_ = nullptr;
+  ImageView* image_slot(const std::string& name) const;  // nullptr: not an image input
   int threads_ = 1;
   bool profiling_ = false;
   double last_run_ms_ = 0;
