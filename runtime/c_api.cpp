@@ -9,7 +9,6 @@
 #include <diffvla/diffvla.h>
 
 #include <algorithm>
-#include <cerrno>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -114,6 +113,10 @@ dvr_status fail(dvr_planner* h, dvr_status code, const char* msg) {
 // The status of a dvr::Error: the runtime has one error type, whose messages name the problem.
 dvr_status classify(const char* what, dvr_status otherwise) {
   if (std::strstr(what, "budget") && std::strstr(what, "too small")) return DVR_ERR_BUDGET;
+  // ModelFile::open's file-access failures ("<path>: cannot open: <errno text>", ...).
+  for (const char* io :
+       {": cannot open: ", ": cannot stat: ", ": cannot map: ", ": not a regular file"})
+    if (std::strstr(what, io)) return DVR_ERR_IO;
   if (std::strstr(what, "not supported by this CPU")) return DVR_ERR_UNSUPPORTED;
   return otherwise;
 }
@@ -411,6 +414,50 @@ void read_result(const dvr_planner* h, dvr_result* r) {
   apply_contract(r, vla_scored);
 }
 
+// The two open calls: the output and version checks, then `refused` (a null argument's message)
+// or a handle over the file `open()` maps.
+template <class Open>
+dvr_status open_handle(const char* call, uint32_t api_version, dvr_planner** out,
+                       const char* refused, Open&& open) {
+  if (!out) {
+    char msg[80];
+    std::snprintf(msg, sizeof msg, "%s: out is null", call);
+    return fail(nullptr, DVR_ERR_INVALID_ARGUMENT, msg);
+  }
+  *out = nullptr;
+  if (check_api(api_version) != DVR_OK) return DVR_ERR_ABI;
+  if (refused) return fail(nullptr, DVR_ERR_INVALID_ARGUMENT, refused);
+  return guarded(nullptr, DVR_ERR_FORMAT, [&] {
+    std::unique_ptr<dvr_planner> h(new dvr_planner());
+    h->model = open();
+    *out = h.release();
+    return DVR_OK;
+  });
+}
+
+// A caller's buffer for input `p` must hold exactly its bytes.
+dvr_status check_input_bytes(dvr_planner* h, const Port& p, size_t bytes) {
+  if (bytes == p.desc->nbytes) return DVR_OK;
+  char msg[200];
+  std::snprintf(msg, sizeof msg, "input '%s' holds %llu bytes, the buffer %zu", p.name.c_str(),
+                static_cast<unsigned long long>(p.desc->nbytes), bytes);
+  return fail(h, DVR_ERR_INVALID_ARGUMENT, msg);
+}
+
+// A caller's dvr_tensor_info to fill.
+dvr_status check_info(const dvr_planner* h, const dvr_tensor_info* info) {
+  dvr_planner* mh = const_cast<dvr_planner*>(h);
+  if (!info) return fail(mh, DVR_ERR_INVALID_ARGUMENT, "info is null");
+  return check_size(mh, info->struct_size, sizeof(dvr_tensor_info), "dvr_tensor_info");
+}
+
+// A result to read: the last dvr_run_cycle handled a cycle.
+dvr_status need_result(const dvr_planner* h) {
+  if (h->cycle_handled) return DVR_OK;
+  return fail(const_cast<dvr_planner*>(h), DVR_ERR_STATE,
+              "no result: no cycle has run since compile, or the last dvr_run_cycle failed");
+}
+
 }  // namespace
 
 extern "C" {
@@ -510,41 +557,22 @@ void dvr_candidate_init(dvr_candidate* candidate) {
 }
 
 dvr_status dvr_open_file(const char* path, int verify, uint32_t api_version, dvr_planner** out) {
-  if (!out) return fail(nullptr, DVR_ERR_INVALID_ARGUMENT, "dvr_open_file: out is null");
-  *out = nullptr;
-  if (check_api(api_version) != DVR_OK) return DVR_ERR_ABI;
-  if (!path) return fail(nullptr, DVR_ERR_INVALID_ARGUMENT, "dvr_open_file: path is null");
-  return guarded(nullptr, DVR_ERR_FORMAT, [&] {
-    std::unique_ptr<dvr_planner> h(new dvr_planner());
-    dvr::OpenOptions o;
-    o.verify_checksums = verify != 0;
-    FILE* probe = std::fopen(path, "rb");
-    if (!probe) {
-      char msg[kErrorChars];
-      std::snprintf(msg, sizeof msg, "%s: cannot open: %s", path, std::strerror(errno));
-      return fail(nullptr, DVR_ERR_IO, msg);
-    }
-    std::fclose(probe);
-    h->model = dvr::ModelFile::open(path, o);
-    *out = h.release();
-    return DVR_OK;
-  });
+  return open_handle("dvr_open_file", api_version, out,
+                     path ? nullptr : "dvr_open_file: path is null", [&] {
+                       dvr::OpenOptions o;
+                       o.verify_checksums = verify != 0;
+                       return dvr::ModelFile::open(path, o);
+                     });
 }
 
 dvr_status dvr_open_memory(const void* bytes, size_t size, int verify, uint32_t api_version,
                            dvr_planner** out) {
-  if (!out) return fail(nullptr, DVR_ERR_INVALID_ARGUMENT, "dvr_open_memory: out is null");
-  *out = nullptr;
-  if (check_api(api_version) != DVR_OK) return DVR_ERR_ABI;
-  if (!bytes) return fail(nullptr, DVR_ERR_INVALID_ARGUMENT, "dvr_open_memory: bytes is null");
-  return guarded(nullptr, DVR_ERR_FORMAT, [&] {
-    std::unique_ptr<dvr_planner> h(new dvr_planner());
-    dvr::OpenOptions o;
-    o.verify_checksums = verify != 0;
-    h->model = dvr::ModelFile::open_memory(bytes, size, "(model in memory)", o);
-    *out = h.release();
-    return DVR_OK;
-  });
+  return open_handle("dvr_open_memory", api_version, out,
+                     bytes ? nullptr : "dvr_open_memory: bytes is null", [&] {
+                       dvr::OpenOptions o;
+                       o.verify_checksums = verify != 0;
+                       return dvr::ModelFile::open_memory(bytes, size, "(model in memory)", o);
+                     });
 }
 
 void dvr_close(dvr_planner* planner) {
@@ -622,12 +650,10 @@ dvr_status dvr_tensor_count(const dvr_planner* h, int is_output, size_t* count) 
 
 dvr_status dvr_tensor_at(const dvr_planner* h, int is_output, size_t index, dvr_tensor_info* info) {
   if (const dvr_status st = need_compiled(h)) return st;
-  dvr_planner* mh = const_cast<dvr_planner*>(h);
-  if (!info) return fail(mh, DVR_ERR_INVALID_ARGUMENT, "info is null");
-  if (check_size(mh, info->struct_size, sizeof(dvr_tensor_info), "dvr_tensor_info") != DVR_OK)
-    return DVR_ERR_ABI;
+  if (const dvr_status st = check_info(h, info)) return st;
   const std::vector<Port>& ports = is_output ? h->outputs : h->inputs;
-  if (index >= ports.size()) return fail(mh, DVR_ERR_INVALID_ARGUMENT, "tensor index out of range");
+  if (index >= ports.size())
+    return fail(const_cast<dvr_planner*>(h), DVR_ERR_INVALID_ARGUMENT, "tensor index out of range");
   fill_info(ports[index], info);
   return DVR_OK;
 }
@@ -635,10 +661,7 @@ dvr_status dvr_tensor_at(const dvr_planner* h, int is_output, size_t index, dvr_
 dvr_status dvr_tensor_find(const dvr_planner* h, int is_output, const char* name,
                            dvr_tensor_info* info) {
   if (const dvr_status st = need_compiled(h)) return st;
-  dvr_planner* mh = const_cast<dvr_planner*>(h);
-  if (!info) return fail(mh, DVR_ERR_INVALID_ARGUMENT, "info is null");
-  if (check_size(mh, info->struct_size, sizeof(dvr_tensor_info), "dvr_tensor_info") != DVR_OK)
-    return DVR_ERR_ABI;
+  if (const dvr_status st = check_info(h, info)) return st;
   const Port* p = find_port(is_output ? h->outputs : h->inputs, name);
   if (!p) return unknown_name(h, is_output ? "output" : "input", name);
   fill_info(*p, info);
@@ -702,12 +725,7 @@ dvr_status dvr_bind_input(dvr_planner* h, const char* name, const void* data, si
     b = Binding{};
     return DVR_OK;
   }
-  if (bytes != p->desc->nbytes) {
-    char msg[200];
-    std::snprintf(msg, sizeof msg, "input '%s' holds %llu bytes, the buffer %zu", name,
-                  static_cast<unsigned long long>(p->desc->nbytes), bytes);
-    return fail(h, DVR_ERR_INVALID_ARGUMENT, msg);
-  }
+  if (const dvr_status st = check_input_bytes(h, *p, bytes)) return st;
   b = Binding{data, p->data, bytes};
   return DVR_OK;
 }
@@ -717,12 +735,7 @@ dvr_status dvr_set_input(dvr_planner* h, const char* name, const void* data, siz
   const Port* p = find_port(h->inputs, name);
   if (!p) return unknown_name(h, "input", name);
   if (!data) return fail(h, DVR_ERR_INVALID_ARGUMENT, "dvr_set_input: data is null");
-  if (bytes != p->desc->nbytes) {
-    char msg[200];
-    std::snprintf(msg, sizeof msg, "input '%s' holds %llu bytes, the buffer %zu", name,
-                  static_cast<unsigned long long>(p->desc->nbytes), bytes);
-    return fail(h, DVR_ERR_INVALID_ARGUMENT, msg);
-  }
+  if (const dvr_status st = check_input_bytes(h, *p, bytes)) return st;
   std::memcpy(p->data, data, bytes);
   return DVR_OK;
 }
@@ -751,9 +764,7 @@ dvr_status dvr_read_result(const dvr_planner* h, dvr_result* result) {
   if (!result) return fail(mh, DVR_ERR_INVALID_ARGUMENT, "result is null");
   if (check_size(mh, result->struct_size, sizeof(dvr_result), "dvr_result") != DVR_OK)
     return DVR_ERR_ABI;
-  if (!h->cycle_handled)
-    return fail(mh, DVR_ERR_STATE,
-                "no result: no cycle has run since compile, or the last dvr_run_cycle failed");
+  if (const dvr_status st = need_result(h)) return st;
   read_result(h, result);
   return DVR_OK;
 }
@@ -767,9 +778,7 @@ dvr_status dvr_read_topk(const dvr_planner* h, dvr_candidate* out, size_t capaci
   for (size_t i = 0; i < capacity; ++i)
     if (check_size(mh, out[i].struct_size, sizeof(dvr_candidate), "dvr_candidate") != DVR_OK)
       return DVR_ERR_ABI;
-  if (!h->cycle_handled)
-    return fail(mh, DVR_ERR_STATE,
-                "no result: no cycle has run since compile, or the last dvr_run_cycle failed");
+  if (const dvr_status st = need_result(h)) return st;
   const dvr::Planner& p = *h->planner;
   if (!h->choice_index || !p.input_error().empty() || p.cycle().last_deadline().stopped)
     return DVR_OK;  // nothing was scored
