@@ -12,11 +12,9 @@
 #include <cstdio>
 #include <cstring>
 
-#include <jpeglib.h>
-#include <png.h>
-
 #include "kernels/arbiter/arbiter.h"
 #include "kernels/core/error.h"
+#include "runtime/codec_errors.h"
 #include "runtime/input_limits.h"
 #include "runtime/json_value.h"
 #include "runtime/session.h"
@@ -822,10 +820,9 @@ class JpegScanCheck {
 // dropped, a palette is expanded; JPEG uses the library's default (accurate integer) IDCT and
 // fancy upsampling, and no EXIF orientation is applied. A library error ends the decode through
 // longjmp back to the setjmp of the function that started it, which holds no C++ object with a
-// destructor between the two: the message is kept in `DecodeError` and thrown by the caller.
-struct DecodeError {
-  char message[JMSG_LENGTH_MAX > 256 ? JMSG_LENGTH_MAX : 256] = {};
-};
+// destructor between the two: the message is kept in a CodecError (runtime/codec_errors.h) and
+// thrown by the caller.
+using codec::CodecError;
 
 // Takes one decoded row (0-based, top first) out of the row buffer.
 using RowSink = void (*)(void* ctx, int64_t y, const uint8_t* row);
@@ -833,7 +830,6 @@ using RowSink = void (*)(void* ctx, int64_t y, const uint8_t* row);
 struct PngSource {
   const uint8_t* data = nullptr;
   size_t size = 0, pos = 0;
-  DecodeError* error = nullptr;
 };
 
 void png_read_bytes(png_structp png, png_bytep out, png_size_t n) {
@@ -843,23 +839,13 @@ void png_read_bytes(png_structp png, png_bytep out, png_size_t n) {
   src->pos += n;
 }
 
-void png_on_error(png_structp png, png_const_charp msg) {
-  PngSource* src = static_cast<PngSource*>(png_get_io_ptr(png));
-  std::snprintf(src->error->message, sizeof src->error->message, "%s", msg);
-  png_longjmp(png, 1);
-}
-
-// Warnings (a file's structure has been checked: none is expected) are not printed.
-void png_on_warning(png_structp, png_const_charp) {}
-
 // Returns false, with the message in `error`, when libpng fails.
 bool png_decode(const std::string& bytes, int64_t width, int64_t height, uint8_t* row, RowSink take, void* ctx,
-                DecodeError* error) {
+                CodecError* error) {
   PngSource src;
   src.data = reinterpret_cast<const uint8_t*>(bytes.data());
   src.size = bytes.size();
-  src.error = error;
-  png_structp png = png_create_read_struct(PNG_LIBPNG_VER_STRING, nullptr, png_on_error, png_on_warning);
+  png_structp png = png_create_read_struct(PNG_LIBPNG_VER_STRING, error, codec::png_on_error, codec::png_on_warning);
   if (!png) {
     std::snprintf(error->message, sizeof error->message, "out of memory");
     return false;
@@ -896,31 +882,11 @@ bool png_decode(const std::string& bytes, int64_t width, int64_t height, uint8_t
   return true;
 }
 
-struct JpegErrorManager {
-  jpeg_error_mgr pub;
-  std::jmp_buf jump;
-  DecodeError* error = nullptr;
-};
-
-void jpeg_on_error(j_common_ptr cinfo) {
-  JpegErrorManager* e = reinterpret_cast<JpegErrorManager*>(cinfo->err);
-  char msg[JMSG_LENGTH_MAX] = {};
-  (*cinfo->err->format_message)(cinfo, msg);
-  std::snprintf(e->error->message, sizeof e->error->message, "%s", msg);
-  std::longjmp(e->jump, 1);
-}
-
-// Trace and warning messages (the scan has been checked: no warning is expected) are not printed.
-void jpeg_on_message(j_common_ptr, int) {}
-
 bool jpeg_decode(const std::string& bytes, int64_t width, int64_t height, uint8_t* row, RowSink take, void* ctx,
-                 DecodeError* error) {
+                 CodecError* error) {
   jpeg_decompress_struct cinfo;
-  JpegErrorManager jerr;
-  cinfo.err = jpeg_std_error(&jerr.pub);
-  jerr.pub.error_exit = jpeg_on_error;
-  jerr.pub.emit_message = jpeg_on_message;
-  jerr.error = error;
+  codec::JpegErrors jerr;
+  cinfo.err = codec::jpeg_errors(&jerr, error);
   if (setjmp(jerr.jump)) {
     jpeg_destroy_decompress(&cinfo);
     return false;
@@ -1097,7 +1063,7 @@ SceneImage read_scene_image(const std::string& path, SceneImageKind kind, int64_
   ImageSink sink;
   sink.img = &img;
   sink.mask = mask;
-  DecodeError error;
+  CodecError error;
   const bool ok = png ? png_decode(encoded, h.width, h.height, row.data(), ImageSink::take, &sink, &error)
                       : jpeg_decode(encoded, h.width, h.height, row.data(), ImageSink::take, &sink, &error);
   if (!ok) throw Error(path + ": cannot decode the image (" + (png ? "libpng: " : "libjpeg: ") + error.message + ")");

@@ -7,8 +7,6 @@
 #include "kernels/core/error.h"
 
 #if DVR_WITH_OPENCV
-#include <jpeglib.h>
-#include <png.h>
 
 #include <cctype>
 #include <cerrno>
@@ -19,6 +17,7 @@
 #include <opencv2/core.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "runtime/codec_errors.h"
 #include "runtime/planning_result.h"
 #include "runtime/scene.h"
 #include "runtime/session.h"
@@ -175,20 +174,12 @@ void draw_camera(cv::Mat& panel, const Session& s, const Scene& scene, const Pla
 
 // The picture file, written with libpng (.png) or libjpeg (.jpg, .jpeg; quality 95) from BGR rows;
 // OpenCV only draws. A library error comes back through longjmp to the writer that started it
-// (which holds no C++ object with a destructor) with its message in `message`.
-struct WriteError {
-  char message[JMSG_LENGTH_MAX > 256 ? JMSG_LENGTH_MAX : 256] = {};
-};
+// (which holds no C++ object with a destructor) with its message in a CodecError
+// (runtime/codec_errors.h).
+using codec::CodecError;
 
-void png_write_error(png_structp png, png_const_charp msg) {
-  WriteError* e = static_cast<WriteError*>(png_get_error_ptr(png));
-  std::snprintf(e->message, sizeof e->message, "%s", msg);
-  png_longjmp(png, 1);
-}
-void png_write_warning(png_structp, png_const_charp) {}
-
-bool write_png(std::FILE* f, const std::vector<uint8_t*>& rows, int w, int h, WriteError* error) {
-  png_structp png = png_create_write_struct(PNG_LIBPNG_VER_STRING, error, png_write_error, png_write_warning);
+bool write_png(std::FILE* f, const std::vector<uint8_t*>& rows, int w, int h, CodecError* error) {
+  png_structp png = png_create_write_struct(PNG_LIBPNG_VER_STRING, error, codec::png_on_error, codec::png_on_warning);
   if (!png) return false;
   png_infop info = png_create_info_struct(png);
   if (!info) {
@@ -210,28 +201,10 @@ bool write_png(std::FILE* f, const std::vector<uint8_t*>& rows, int w, int h, Wr
   return true;
 }
 
-struct JpegWriteErrorManager {
-  jpeg_error_mgr pub;
-  std::jmp_buf jump;
-  WriteError* error = nullptr;
-};
-
-void jpeg_write_error(j_common_ptr c) {
-  JpegWriteErrorManager* e = reinterpret_cast<JpegWriteErrorManager*>(c->err);
-  char msg[JMSG_LENGTH_MAX] = {};
-  (*c->err->format_message)(c, msg);
-  std::snprintf(e->error->message, sizeof e->error->message, "%s", msg);
-  std::longjmp(e->jump, 1);
-}
-void jpeg_write_message(j_common_ptr, int) {}
-
-bool write_jpeg(std::FILE* f, const std::vector<uint8_t*>& rows, int w, int h, WriteError* error) {
+bool write_jpeg(std::FILE* f, const std::vector<uint8_t*>& rows, int w, int h, CodecError* error) {
   jpeg_compress_struct c;
-  JpegWriteErrorManager jerr;
-  c.err = jpeg_std_error(&jerr.pub);
-  jerr.pub.error_exit = jpeg_write_error;
-  jerr.pub.emit_message = jpeg_write_message;
-  jerr.error = error;
+  codec::JpegErrors jerr;
+  c.err = codec::jpeg_errors(&jerr, error);
   if (setjmp(jerr.jump)) {
     jpeg_destroy_compress(&c);
     return false;
@@ -263,7 +236,7 @@ void write_picture(const std::string& path, cv::Mat& bgr) {
   for (int y = 0; y < bgr.rows; ++y) rows[static_cast<size_t>(y)] = bgr.ptr<uint8_t>(y);
   std::FILE* f = std::fopen(path.c_str(), "wb");
   if (!f) throw Error("cannot write " + path + " (" + std::strerror(errno) + ")");
-  WriteError error;
+  CodecError error;
   const bool ok =
       png ? write_png(f, rows, bgr.cols, bgr.rows, &error) : write_jpeg(f, rows, bgr.cols, bgr.rows, &error);
   const bool closed = std::fclose(f) == 0;
