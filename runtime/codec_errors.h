@@ -4,11 +4,13 @@
 // library call through longjmp back to the setjmp of the function that started it, which holds no
 // C++ object with a destructor between the two; that function returns false and its caller throws
 // dvr::Error with the message. Warnings and trace messages are not printed.
-#include <jpeglib.h>
-#include <png.h>
-
+// jpeglib.h needs FILE and size_t declared before it.
+// clang-format off
 #include <csetjmp>
 #include <cstdio>
+#include <jpeglib.h>
+#include <png.h>
+// clang-format on
 
 namespace dvr::codec {
 
