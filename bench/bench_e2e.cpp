@@ -1,8 +1,8 @@
 // The E2E branch end to end (graph/builders/e2e.cpp) on synthetic models (runtime/model_gen.cpp):
 // one planning cycle per iteration at the host's best level, 1 and 2 threads. Counters: GFLOP/s of
 // the plan's arithmetic and the share of the cycle each stage takes (from the session's per-node
-// timings). Kernels the branch adds, alone: preprocessing (output values per second at the
-// full-size camera shape, 1920 x 1080 -> 704 x 256) and the VoVNet eSE gate and average pool.
+// timings). Kernels the branch adds, alone: the VoVNet eSE gate and average pool (preprocessing is
+// bench_image's).
 #include <unistd.h>
 
 #include <algorithm>
@@ -16,7 +16,6 @@
 
 #include "bench/bench_util.h"
 #include "kernels/broadcast/broadcast.h"
-#include "kernels/image/resize_normalize.h"
 #include "kernels/pool/pool.h"
 #include "kernels/registry.h"
 #include "runtime/model_gen.h"
@@ -127,31 +126,6 @@ void BM_e2e_model(benchmark::State& state, Profile profile) {
   state.SetLabel(std::string(level_name(p.options().level)) + " " + profile_name(profile));
 }
 
-void BM_resize_normalize(benchmark::State& state, const KernelVariant* v) {
-  ResizeNormalizeArgs a;
-  a.in_h = 1080;
-  a.in_w = 1920;
-  a.out_h = 256;
-  a.out_w = 704;
-  std::vector<uint8_t> image(static_cast<size_t>(a.in_h) * a.in_w * 3);
-  for (size_t i = 0; i < image.size(); ++i) image[i] = static_cast<uint8_t>(i * 131 + (i >> 10));
-  const float mean[3] = {123.675f, 116.28f, 103.53f}, stddev[3] = {58.395f, 57.12f, 57.375f};
-  std::vector<float> out(static_cast<size_t>(a.out_h) * a.out_w * 3);
-  std::vector<float> scratch(resize_normalize_scratch_bytes(a.in_w, a.out_w, 1) / sizeof(float));
-  a.image = image.data();
-  a.mean = mean;
-  a.stddev = stddev;
-  a.out = out.data();
-  a.scratch = scratch.data();
-  for (auto _ : state) {
-    v->as<ResizeNormalizeFn>()(a, {0, 1});
-    benchmark::ClobberMemory();
-  }
-  state.counters["Gvalue/s"] = benchmark::Counter(
-      static_cast<double>(out.size()) * static_cast<double>(state.iterations()) * 1e-9,
-      benchmark::Counter::kIsRate);
-}
-
 // The eSE pieces of a VoVNet block at full-size shapes (stage 1: 64 x 176 x 256, stage 4:
 // 16 x 44 x 1024): GB/s of the bytes each kernel must move and % of the measured bandwidth.
 struct MapShape {
@@ -200,11 +174,6 @@ const bool registered = [] {
           ->UseRealTime()
           ->MinTime(2.0);
   }
-  static const std::vector<KernelVariant> variants = host_exact_variants("resize_normalize");
-  for (const KernelVariant& v : variants)
-    benchmark::RegisterBenchmark((std::string("BM_resize_normalize/") + v.name).c_str(),
-                                 BM_resize_normalize, &v)
-        ->Unit(benchmark::kMillisecond);
   static const std::vector<KernelVariant> pools = host_exact_variants("global_avg_pool");
   static const std::vector<KernelVariant> gates = host_exact_variants("channel_gate");
   for (const MapShape m : {MapShape{64, 176, 256}, MapShape{16, 44, 1024}}) {

@@ -1,6 +1,6 @@
-// Camera preprocessing by pixel format: resize_normalize (one thread) over a 900 x 1600 camera
-// image (nuScenes) to 256 x 704, from the packed RGB arena image and from bound views (rgb with a
-// padded stride, bgr, nv12; bgr and nv12 rows converted on the fly), per variant; and
+// Camera preprocessing by pixel format: resize_normalize (one thread) over a full-size camera
+// image of the rig (1920 x 1080) to 704 x 256, from the packed RGB arena image and from bound views
+// (rgb with a padded stride, bgr, nv12; bgr and nv12 rows converted on the fly), per variant; and
 // image_to_rgb, the whole-image conversion, per format and variant. The ratio of a format's time
 // to the packed RGB time of the same variant is the cost of reading the camera's buffer in place.
 #include <benchmark/benchmark.h>
@@ -16,7 +16,7 @@
 namespace dvr {
 namespace {
 
-constexpr int32_t kInH = 900, kInW = 1600, kOutH = 256, kOutW = 704;
+constexpr int32_t kInH = 1080, kInW = 1920, kOutH = 256, kOutW = 704;
 
 // The source: "packed" (args.image, no view) or a view of the given format.
 enum class Source { packed, rgb, bgr, nv12 };
